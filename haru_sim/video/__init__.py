@@ -1,0 +1,1 @@
+"""Episode videos and plots."""

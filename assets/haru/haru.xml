@@ -66,7 +66,7 @@
       </default>
       <default class="stroke">
         <joint type="slide" axis="1 0 0" armature="0.2" range="0 0.03"/>
-        <position kp="400"/>
+        <position kp="1500"/>
       </default>
       <default class="pupil_slide">
         <joint type="slide" armature="0.01" damping="0.1"/>

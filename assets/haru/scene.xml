@@ -9,7 +9,8 @@
   Contacts are disabled: nothing here touches anything, and it keeps a physics step cheap.
 
   Cameras: "eye" (in the robot's eye unit, defined in haru.xml), "scene" (robot and both people),
-  "person_a/front" and "person_b/front" (one frontal camera per person, tracking the head).
+  "person_a/front" and "person_b/front" (one frontal camera per person, tracking the head), and
+  "robot" (a close-up of the robot).
 -->
 <mujoco model="haru mediation scene">
   <include file="haru.xml"/>
@@ -134,6 +135,8 @@
     </body>
     <camera name="person_b/front" mode="targetbody" target="person_b/head" pos="0.4598 -0.0242 0.44" fovy="28"/>
 
+    <!-- A close-up of the robot, for pictures of it. -->
+    <camera name="robot" mode="targetbody" target="neck" pos="0.5 0.22 0.26" fovy="40"/>
     <!-- Robot and both people, from the far end of the table. -->
     <camera name="scene" pos="1.6 0 0.5" xyaxes="0 1 0 -0.24 0 0.97" fovy="52"/>
   </worldbody>

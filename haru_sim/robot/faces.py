@@ -51,7 +51,7 @@ class FaceRenderer:
             raise ValueError(f"head_pose has {len(head_pose)} frames but jaw has {len(jaw)}")
         shape = (len(jaw), self.size, self.size) + (() if self.grayscale else (3,))
         out = np.empty(shape, dtype=np.uint8)
-        for i, ((yaw, pitch, roll), j) in enumerate(zip(head_pose, jaw)):
+        for i, ((yaw, pitch, roll), j) in enumerate(zip(head_pose, jaw, strict=False)):
             out[i] = self.render(person, yaw=yaw, pitch=pitch, roll=roll, jaw=j)
         return out
 

@@ -9,11 +9,38 @@ limited by the model's ``visual/global offwidth/offheight`` (1920x1080 in scene.
 
 from __future__ import annotations
 
+import importlib
+import os
+
 import mujoco
 import numpy as np
 
 from haru_sim.errors import ConfigError
 from haru_sim.robot.scene import CAMERAS, HaruScene
+
+
+def _ensure_headless_context() -> None:
+    """Fall back to EGL when mujoco was imported (before haru_sim) with no display to draw on.
+
+    MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is first imported; a script that
+    imports ``mujoco`` before ``haru_sim`` and has no display would otherwise fail in GLFW.
+    """
+    if os.environ.get("DISPLAY"):
+        return
+    for name in ("mujoco.rendering.classic.gl_context", "mujoco.gl_context"):
+        try:
+            gl_context = importlib.import_module(name)
+            break
+        except ImportError:
+            continue
+    else:
+        return
+    if getattr(gl_context, "_MUJOCO_GL", "egl") in ("egl", "osmesa", "disable", "disabled", "off"):
+        return
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from mujoco.egl import GLContext
+
+    gl_context.GLContext = GLContext
 
 
 class SceneRenderer:
@@ -35,6 +62,7 @@ class SceneRenderer:
             )
         key = (width, height)
         if key not in self._renderers:
+            _ensure_headless_context()
             self._renderers[key] = mujoco.Renderer(self.scene.model, height=height, width=width)
         return self._renderers[key]
 

@@ -21,7 +21,7 @@ from haru_sim.robot.config import JOINTS, RobotConfig
 from haru_sim.robot.people import Person
 
 PEOPLE: tuple[str, str] = ("A", "B")
-CAMERAS: tuple[str, ...] = ("eye", "scene", "person_a/front", "person_b/front")
+CAMERAS: tuple[str, ...] = ("eye", "scene", "person_a/front", "person_b/front", "robot")
 
 
 @dataclass(frozen=True)

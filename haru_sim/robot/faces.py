@@ -57,3 +57,50 @@ class FaceRenderer:
 
     def close(self) -> None:
         self._renderer.close()
+
+
+def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | None = None,
+                        progress=None):
+    """25 fps face crops of both speakers of a dialogue, from its cue tracks.
+
+    Reads per speaker the cue tracks ``head_pose`` (yaw, pitch, roll in radians, relative to the
+    rest pose) and ``mouth_open`` (0..1), both at 25 fps as the synthetic corpus writes them;
+    a missing track counts as the rest pose / a closed mouth. Every rendered frame is present
+    (the synthetic people never leave their camera's view); missing faces are a perception
+    scenario applied later, not baked into the corpus.
+
+    Returns a tuple ``(FaceStream for A, FaceStream for B)``.
+    """
+    from haru_sim.dialogue.model import FACE_FPS, SPEAKERS, FaceStream
+
+    own = renderer is None
+    renderer = renderer or FaceRenderer(size=size)
+    n = int(round(dialogue.duration * FACE_FPS))
+    streams = []
+    try:
+        for i, speaker in enumerate(SPEAKERS):
+            cues = dialogue.cues[i]
+            pose = np.zeros((n, 3))
+            jaw = np.zeros(n)
+            if "head_pose" in cues:
+                values = np.nan_to_num(_resample(cues["head_pose"], n, FACE_FPS))
+                pose[:, : values.shape[1]] = values[:, :3]
+            if "mouth_open" in cues:
+                jaw = np.nan_to_num(_resample(cues["mouth_open"], n, FACE_FPS))[:, 0]
+            frames = renderer.render_track(speaker, pose, jaw)
+            if progress is not None:
+                progress(len(frames))
+            streams.append(FaceStream(fps=FACE_FPS, frames=frames, present=np.ones(n, dtype=bool)))
+    finally:
+        if own:
+            renderer.close()
+    return tuple(streams)
+
+
+def _resample(track, n: int, rate: float) -> np.ndarray:
+    """A cue track's values at ``n`` frames of ``rate`` Hz (nearest earlier sample)."""
+    values = track.values
+    if track.rate == rate and len(values) >= n:
+        return values[:n]
+    idx = np.minimum((np.arange(n) / rate * track.rate).astype(int), len(values) - 1)
+    return values[np.maximum(idx, 0)]

@@ -137,3 +137,24 @@ def test_rendering_is_headless_even_when_mujoco_was_imported_first():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "(24, 32, 3)" in out.stdout
+
+
+def test_face_streams_follow_the_dialogues_cue_tracks():
+    from haru_sim.dialogue.model import CueTrack, Dialogue, DialogueMeta
+    from haru_sim.robot.faces import render_face_streams
+
+    n = 10  # 0.4 s at 25 fps
+    mouth_a = np.zeros(n)
+    mouth_a[5:] = 1.0
+    dialogue = Dialogue(
+        meta=DialogueMeta(id="faces"), duration=n / 25, va=([], []),
+        cues=({"mouth_open": CueTrack("mouth_open", 25, mouth_a)},
+              {"head_pose": CueTrack("head_pose", 25, np.tile([0.3, 0.0, 0.0], (n, 1)),
+                                     ("yaw", "pitch", "roll"))}),
+    )
+    face_a, face_b = render_face_streams(dialogue, size=32)
+    assert face_a.frames.shape == (n, 32, 32) and face_a.present.all()
+    assert np.array_equal(face_a.frames[0], face_a.frames[4])       # mouth closed, still
+    assert not np.array_equal(face_a.frames[4], face_a.frames[5])   # the mouth opens
+    rest = FaceRenderer(size=32).render("B")
+    assert not np.array_equal(face_b.frames[0], rest)               # B's head is turned

@@ -82,3 +82,62 @@ __all__ = [
     "weighted_f1",
     "zero_shot_scores",
 ]
+
+# The network, its loss, training augmentation, backbones with LoRA, streaming inference.
+from haru_sim.vap.augment import MMVAPBatch, augment, modality_dropout, swap_speakers  # noqa: E402
+from haru_sim.vap.backbone import (  # noqa: E402
+    AudioEncoder,
+    FaceEncoder,
+    LoraSettings,
+    PretrainedBackbone,
+    apply_lora,
+    assert_new_layers_trainable,
+    check_causal,
+)
+from haru_sim.vap.loss import LossTerms, mmvap_loss  # noqa: E402
+from haru_sim.vap.model import (  # noqa: E402
+    MMVAP,
+    N_STATES,
+    MMVAPConfig,
+    MMVAPOutput,
+    face_available_frame,
+    latest_face_index,
+    load_model,
+    save_model,
+    speaker_swap_permutation,
+)
+from haru_sim.vap.streaming import (  # noqa: E402
+    FrameOutput,
+    StreamingMMVAP,
+    face_frames_due,
+    stream_offline,
+)
+
+__all__ += [
+    "MMVAP",
+    "N_STATES",
+    "AudioEncoder",
+    "FaceEncoder",
+    "FrameOutput",
+    "LoraSettings",
+    "LossTerms",
+    "MMVAPBatch",
+    "MMVAPConfig",
+    "MMVAPOutput",
+    "PretrainedBackbone",
+    "StreamingMMVAP",
+    "apply_lora",
+    "assert_new_layers_trainable",
+    "augment",
+    "check_causal",
+    "face_available_frame",
+    "face_frames_due",
+    "latest_face_index",
+    "load_model",
+    "mmvap_loss",
+    "modality_dropout",
+    "save_model",
+    "speaker_swap_permutation",
+    "stream_offline",
+    "swap_speakers",
+]

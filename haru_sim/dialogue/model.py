@@ -101,9 +101,10 @@ class CueTrack:
 
 @dataclass
 class FaceStream:
-    """Per-speaker face crops at ``fps``: ``frames`` is ``(n, H, W, 3)`` uint8 (or a lazily
-    indexable array of that shape), ``present`` is ``(n,)`` bool: False where no face was found
-    (those frames hold no meaningful pixels and must be masked, never read as black faces)."""
+    """Per-speaker face crops at ``fps``: ``frames`` is ``(n, H, W, 3)`` uint8 RGB (or a lazily
+    indexable array of that shape, such as a ``np.memmap``), ``present`` is ``(n,)`` bool: False
+    where no face was found (those frames hold no meaningful pixels and must be masked, never
+    read as black faces). Crops from real video come from :mod:`haru_sim.dialogue.faces`."""
 
     fps: float
     frames: np.ndarray
@@ -152,7 +153,9 @@ def segments_to_frames(segments: np.ndarray, n_frames: int, frame_rate: float) -
             cover[lo:hi] += 1.0
         if 0 <= i1 < n_frames:
             cover[i1] += fe - i1
-    return cover[:n_frames] >= 0.5
+    # The tolerance keeps times written at millisecond precision (RTTM, EAF) from flipping a
+    # frame that is exactly half covered through float rounding.
+    return cover[:n_frames] >= 0.5 - 1e-6
 
 
 def frames_to_segments(frames: np.ndarray, frame_rate: float) -> np.ndarray:

@@ -63,9 +63,11 @@ def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | No
                         progress=None):
     """25 fps face crops of both speakers of a dialogue, from its cue tracks.
 
-    Reads per speaker the cue tracks ``head_pose`` (yaw, pitch, roll in radians, relative to the
-    rest pose) and ``mouth_open`` (0..1), both at 25 fps as the synthetic corpus writes them;
-    a missing track counts as the rest pose / a closed mouth. Every rendered frame is present
+    Reads per speaker the cue tracks ``head_pose`` and ``mouth_open`` (0..1), both at 25 fps as
+    the synthetic corpus writes them. ``head_pose`` is (yaw, pitch, roll) in radians in the
+    corpus's convention: yaw 0 faces the partner, positive pitch is head down (see
+    :meth:`Person.set_pose_from_cues`). A missing track counts as facing the partner with the
+    head level / a closed mouth. Every rendered frame is present
     (the synthetic people never leave their camera's view); missing faces are a perception
     scenario applied later, not baked into the corpus.
 
@@ -87,6 +89,9 @@ def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | No
                 pose[:, : values.shape[1]] = values[:, :3]
             if "mouth_open" in cues:
                 jaw = np.nan_to_num(_resample(cues["mouth_open"], n, FACE_FPS))[:, 0]
+            # Cue convention -> Person convention (relative to rest, positive pitch up).
+            pose[:, 0] += renderer.scene.people[speaker].partner_yaw
+            pose[:, 1] *= -1.0
             frames = renderer.render_track(speaker, pose, jaw)
             if progress is not None:
                 progress(len(frames))

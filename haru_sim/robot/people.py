@@ -45,6 +45,8 @@ class Person:
         head_rot = quat_to_mat(self._rest_quat["head"])
         self._jaw_offset = head_rot.T @ (self._rest_pos["jaw"] - self._rest_pos["head"])
         self.yaw = self.pitch = self.roll = self.jaw = 0.0
+        #: Head yaw (relative to rest) that faces the other person; set by the scene.
+        self.partner_yaw = 0.0
 
     def reset(self) -> None:
         self.set_pose(yaw=0.0, pitch=0.0, roll=0.0, jaw=0.0)
@@ -71,6 +73,12 @@ class Person:
         d.mocap_quat[self._mocap["jaw"]] = quat_mul(
             head_q, axis_angle_quat((0.0, 1.0, 0.0), self.jaw * MAX_JAW_ANGLE)
         )
+
+    def set_pose_from_cues(self, *, yaw_from_partner: float, pitch_down: float, roll: float,
+                           jaw: float) -> None:
+        """Pose in the corpus's cue-track convention (``haru_sim.dialogue.synth.cues``): yaw 0
+        faces the partner (positive to the person's left), positive pitch is head down."""
+        self.set_pose(yaw=self.partner_yaw + yaw_from_partner, pitch=-pitch_down, roll=roll, jaw=jaw)
 
     def face_position(self) -> np.ndarray:
         """World position of the face centre for the current pose (no mj_forward needed)."""

@@ -104,6 +104,9 @@ class HaruScene:
         self.root_body = self.model.body("haru").id
         self.eye_camera = self.model.camera("eye").id
         self.people = {key: Person(self.model, self.data, key) for key in PEOPLE}
+        for key, other in zip(PEOPLE, PEOPLE[::-1], strict=True):
+            self.people[key].partner_yaw = self.people[key].yaw_towards(
+                self.people[other].face_position())
         self.home_key = self.model.key("home").id
         self.reset()
 

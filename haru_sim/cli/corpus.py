@@ -1,0 +1,88 @@
+"""``haru-sim corpus synth`` and ``haru-sim corpus stats``."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+# Timing and cue knobs exposed on the command line: (option, dataclass field, help).
+_TIMING_KNOBS = [
+    ("--dominance", "dominance", "A's share of turn material, 0.5 = balanced"),
+    ("--backchannels-per-hour", "backchannels_per_hour", "planted backchannel rate"),
+    ("--interruption-p", "interruption_p", "share of floor transfers that are interruptions"),
+    ("--long-silence-p", "long_silence_p", "share of floor transfers after a long mutual silence"),
+    ("--question-p", "question_p", "share of turn ends that are questions"),
+    ("--ipus-per-turn", "ipus_per_turn", "mean inter-pausal units per turn"),
+]
+_CUE_KNOBS = [
+    ("--intonation", "intonation", "strength of turn-final / continuing / question F0 shaping"),
+    ("--inhalation", "inhalation", "probability of an audible breath before taking the turn"),
+    ("--mouth", "mouth", "strength of pre-turn mouth opening"),
+    ("--gaze", "gaze", "probability of speaker gaze to the listener near the turn end"),
+    ("--nod", "nod", "probability of a nod with a backchannel"),
+]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("corpus", help="synthesise a corpus or print its statistics")
+    sub = p.add_subparsers(dest="corpus_command", required=True, metavar="ACTION")
+    s = sub.add_parser("synth", help="write a grounded synthetic corpus (espeak-ng speech)")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--minutes", type=float, required=True, help="total minutes of dialogue")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--dialogue-minutes", type=float, default=3.0, help="length of each session")
+    s.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
+    for opt, _, h in _TIMING_KNOBS + _CUE_KNOBS:
+        s.add_argument(opt, type=float, default=None, help=h)
+    s.set_defaults(func=_synth)
+    t = sub.add_parser("stats", help="turn-taking statistics beside Switchboard and published figures")
+    t.add_argument("dir", help="corpus folder (with manifest.json)")
+    t.add_argument("--swb", default=None, help="Switchboard train.jsonl.gz (default ../shared/swb)")
+    t.add_argument("--swb-val", default=None,
+                   help="Switchboard val.jsonl.gz for the SWDA backchannel column (default: next to --swb)")
+    t.add_argument("--no-swb", action="store_true", help="skip the Switchboard comparison")
+    t.set_defaults(func=_stats)
+
+
+def _synth(args: argparse.Namespace) -> int:
+    from haru_sim.dialogue.synth import CueConfig, SynthConfig, TimingConfig, synthesize_corpus
+
+    timing = replace(TimingConfig(), **{f: getattr(args, o[2:].replace("-", "_"))
+                                        for o, f, _ in _TIMING_KNOBS
+                                        if getattr(args, o[2:].replace("-", "_")) is not None})
+    cues = replace(CueConfig(), **{f: getattr(args, o[2:].replace("-", "_"))
+                                   for o, f, _ in _CUE_KNOBS
+                                   if getattr(args, o[2:].replace("-", "_")) is not None})
+    cfg = SynthConfig(timing=timing, cues=cues, dialogue_minutes=args.dialogue_minutes)
+    corpus = synthesize_corpus(args.out, args.minutes, seed=args.seed, config=cfg, workers=args.workers)
+    print(f"wrote {len(corpus)} sessions to {corpus.root} "
+          f"(train {len(corpus.splits['train'])}, validation {len(corpus.splits['validation'])}, "
+          f"test {len(corpus.splits['test'])})")
+    return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from haru_sim.dialogue.corpus import Corpus
+    from haru_sim.dialogue.stats import (
+        DEFAULT_SWB,
+        dialogue_sample,
+        format_table,
+        switchboard_sample,
+    )
+
+    corpus = Corpus.open(args.dir)
+    sample = dialogue_sample(corpus)
+    ref = val = None
+    if not args.no_swb:
+        train = Path(args.swb) if args.swb else DEFAULT_SWB
+        if train.exists() or args.swb:
+            ref = switchboard_sample(train)  # a missing explicit path is a RecordingError
+            val_path = Path(args.swb_val) if args.swb_val else train.with_name("val.jsonl.gz")
+            if val_path.exists() or args.swb_val:
+                val = switchboard_sample(val_path)
+        else:
+            print(f"(Switchboard not found at {train}: showing the corpus alone)")
+    print(format_table(sample, ref, val))
+    return 0

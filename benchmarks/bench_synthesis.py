@@ -58,6 +58,20 @@ def main(minutes: float = 3.0) -> None:
     print(f"cue tracks (faces) separately  : {seconds / spent[0]:10.1f}x real time ({spent[0]:.2f} s)")
     print(f"all of one dialogue, 1 proc    : {seconds / dt:10.1f}x real time")
 
+    # Rendered face crops (the face stream `corpus synth --faces` writes): 2 people x 25 fps.
+    from haru_sim.robot.faces import FaceRenderer
+
+    renderer = FaceRenderer(size=64)
+    frames = 250
+    renderer.render("A")
+    t = time.perf_counter()
+    for i in range(frames):
+        renderer.render("AB"[i % 2], jaw=(i % 10) / 10)
+    per_frame = (time.perf_counter() - t) / frames
+    renderer.close()
+    print(f"face crops 64x64, rendered     : {1.0 / (2 * 25 * per_frame):10.1f}x real time "
+          f"({per_frame * 1e3:.2f} ms per crop, 2 people at 25 fps)")
+
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         synthesize_corpus(tmp, 2 * minutes, seed=0, config=cfg, progress=False)

@@ -23,7 +23,9 @@
 
   <visual>
     <global offwidth="1920" offheight="1080" fovy="45" azimuth="180" elevation="-20"/>
-    <quality shadowsize="0"/>
+    <!-- No shadows and no multisampling: software rendering stays fast enough for video.
+         SceneRenderer(multisamples=4) smooths edges for pictures. -->
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0.1 0.1 0.1"/>
     <rgba haze="0.8 0.85 0.9 1"/>
   </visual>

@@ -34,7 +34,15 @@ def register(subparsers) -> None:
     s.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
     for opt, _, h in _TIMING_KNOBS + _CUE_KNOBS:
         s.add_argument(opt, type=float, default=None, help=h)
+    s.add_argument("--faces", action="store_true",
+                   help="also render 25 fps face crops of both people (see `corpus faces`)")
+    s.add_argument("--face-size", type=int, default=64, help="face crop side in pixels")
     s.set_defaults(func=_synth)
+    f = sub.add_parser("faces", help="render 25 fps face crops from the cue tracks (resumable)")
+    f.add_argument("dir", help="corpus folder (with manifest.json)")
+    f.add_argument("--size", type=int, default=64, help="face crop side in pixels (default 64)")
+    f.add_argument("--force", action="store_true", help="re-render sessions that have faces")
+    f.set_defaults(func=_faces)
     t = sub.add_parser("stats", help="turn-taking statistics beside Switchboard and published figures")
     t.add_argument("dir", help="corpus folder (with manifest.json)")
     t.add_argument("--swb", default=None, help="Switchboard train.jsonl.gz (default ../shared/swb)")
@@ -58,6 +66,43 @@ def _synth(args: argparse.Namespace) -> int:
     print(f"wrote {len(corpus)} sessions to {corpus.root} "
           f"(train {len(corpus.splits['train'])}, validation {len(corpus.splits['validation'])}, "
           f"test {len(corpus.splits['test'])})")
+    if args.faces:
+        render_corpus_faces(corpus.root, size=args.face_size)
+    return 0
+
+
+def render_corpus_faces(root, *, size: int = 64, force: bool = False) -> int:
+    """Render the face streams of every session of a corpus that has none yet; returns how
+    many sessions were rendered. Sessions are written one by one, so a killed run resumes."""
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from haru_sim.dialogue.corpus import Corpus, read_session, write_face_streams
+    from haru_sim.robot.faces import FaceRenderer, render_face_streams
+
+    corpus = Corpus.open(root)
+    todo = [s for s in corpus.sessions
+            if force or not all((Path(root) / s / f"faces_{k}.npz").exists() for k in "AB")]
+    if not todo:
+        print(f"{root}: every session already has face streams")
+        return 0
+    renderer = FaceRenderer(size=size)
+    try:
+        with tqdm(total=len(todo), desc="face crops", unit="session") as bar:
+            for session in todo:
+                dialogue = read_session(Path(root) / session)
+                write_face_streams(Path(root) / session,
+                                   render_face_streams(dialogue, renderer=renderer))
+                bar.update(1)
+    finally:
+        renderer.close()
+    print(f"rendered face streams ({size}x{size}, 25 fps) for {len(todo)} sessions in {root}")
+    return len(todo)
+
+
+def _faces(args: argparse.Namespace) -> int:
+    render_corpus_faces(args.dir, size=args.size, force=args.force)
     return 0
 
 

@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     look.add_argument("--width", type=int, default=640)
     look.add_argument("--height", type=int, default=480)
     look.add_argument("--out", type=Path, required=True, help="PNG file to write")
+    look.add_argument("--multisamples", type=int, default=4,
+                      help="anti-aliasing samples per pixel (default 4; 0 is fastest)")
     look.set_defaults(func=_look)
 
     sweep = rsub.add_parser("sweep", help="gaze A -> B -> A; print shift times; optional video")
@@ -52,7 +54,7 @@ def _look(args: argparse.Namespace) -> int:
     if args.target != "home":
         robot.look_at(args.target)
         robot.advance(round(args.settle / robot.tick) * robot.tick)
-    with SceneRenderer(robot.scene) as renderer:
+    with SceneRenderer(robot.scene, multisamples=args.multisamples) as renderer:
         image = renderer.render(args.camera, width=args.width, height=args.height)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.out), image[:, :, ::-1]):

@@ -98,11 +98,22 @@ def write_session(dialogue: Dialogue, directory: str | Path) -> Path:
             arrays[f"{spk}/{name}/rate"] = np.float64(c.rate)
             arrays[f"{spk}/{name}/columns"] = np.array(c.columns, dtype=str)
     np.savez_compressed(d / "cues.npz", **arrays)
-    for spk, f in zip(_SPK, dialogue.faces, strict=False):
-        if f is not None:
-            np.savez_compressed(d / f"faces_{spk}.npz", frames=np.asarray(f.frames, np.uint8),
-                                present=f.present, fps=np.float64(f.fps))
+    write_face_streams(d, dialogue.faces)
     return d
+
+
+def write_face_streams(directory: str | Path, faces) -> None:
+    """Write ``faces_A.npz`` / ``faces_B.npz`` of a session (None entries are skipped).
+
+    Each file is written to a temporary name and renamed, so a killed run never leaves a
+    half-written face file that would later read as complete."""
+    d = Path(directory)
+    for spk, f in zip(_SPK, faces, strict=False):
+        if f is not None:
+            tmp = d / f"faces_{spk}.tmp.npz"
+            np.savez_compressed(tmp, frames=np.asarray(f.frames, np.uint8),
+                                present=f.present, fps=np.float64(f.fps))
+            tmp.replace(d / f"faces_{spk}.npz")
 
 
 def _json_default(o):

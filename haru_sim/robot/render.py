@@ -47,10 +47,16 @@ class SceneRenderer:
     """Renders RGB (uint8, H x W x 3), depth (float32 metres) or segmentation images.
 
     One MuJoCo renderer is kept per image size, so alternating sizes costs no re-allocation.
+
+    Args:
+        scene: the scene to draw.
+        multisamples: anti-aliasing samples per pixel; None keeps the scene's setting (0 in
+            scene.xml: with software OpenGL, 4 samples make a frame about 3x slower).
     """
 
-    def __init__(self, scene: HaruScene):
+    def __init__(self, scene: HaruScene, *, multisamples: int | None = None):
         self.scene = scene
+        self.multisamples = multisamples
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
 
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
@@ -63,7 +69,14 @@ class SceneRenderer:
         key = (width, height)
         if key not in self._renderers:
             _ensure_headless_context()
-            self._renderers[key] = mujoco.Renderer(self.scene.model, height=height, width=width)
+            quality = self.scene.model.vis.quality
+            saved = quality.offsamples
+            if self.multisamples is not None:
+                quality.offsamples = self.multisamples  # read once, when the context is made
+            try:
+                self._renderers[key] = mujoco.Renderer(self.scene.model, height=height, width=width)
+            finally:
+                quality.offsamples = saved
         return self._renderers[key]
 
     def render(

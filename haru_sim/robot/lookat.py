@@ -29,6 +29,8 @@ from haru_sim.robot.config import JOINTS
 from haru_sim.robot.scene import HaruScene
 
 _I = {name: i for i, name in enumerate(JOINTS)}
+_BASE, _NECK, _TILT, _ROLL, _STROKE = (_I[n] for n in ("base_yaw", "neck_tilt", "eyes_tilt", "eyes_roll", "eyes_stroke"))
+_PH, _PV = _I["pupil_horizontal"], _I["pupil_vertical"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,8 @@ class LookAtController:
     def __init__(self, scene: HaruScene, config: LookAtConfig | None = None):
         self.scene = scene
         self.config = config or LookAtConfig()
+        self._lows = scene.lows.tolist()
+        self._highs = scene.highs.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -84,40 +88,58 @@ class LookAtController:
         """One motor tick of ``dt`` seconds: compute goals, ramp setpoints, write ``ctrl``."""
         if self._target is not None:
             self._update_goals(self._target)
-        step = self.scene.max_speeds * dt
-        self.setpoint += np.clip(self.goal - self.setpoint, -step, step)
-        self.scene.set_ctrl(self.setpoint)
+        s = self.scene
+        # setpoint += clip(goal - setpoint, -v dt, +v dt); ufuncs with out= keep this cheap.
+        step = s.max_speeds * dt
+        delta = np.subtract(self.goal, self.setpoint)
+        np.minimum(delta, step, out=delta)
+        np.maximum(delta, -step, out=delta)
+        self.setpoint += delta
+        s.data.ctrl[s.actuator_ids] = self.setpoint  # goals are already inside the ranges
         return self.setpoint
 
     def _update_goals(self, target: np.ndarray) -> None:
+        # Plain float arithmetic: this runs every motor tick, and numpy's per-call overhead on
+        # 3-vectors would cost more than the maths.
         cfg, s, d = self.config, self.scene, self.scene.data
         goal = self.goal
-        # Head: horizontal angle about the base's yaw axis, vertical angle from the eye centre.
-        root = d.xpos[s.root_body]
-        root_rot = d.xmat[s.root_body].reshape(3, 3)
-        rel = root_rot.T @ (target - root)
-        yaw = math.atan2(rel[1], rel[0])
-        origin = root_rot.T @ (d.site_xpos[s.gaze_origin_site] - root)
-        dx, dy, dz = rel - origin
-        pitch = math.atan2(dz, math.hypot(dx, dy))
+        tx, ty, tz = target.tolist()
+        rx, ry, rz = d.xpos[s.root_body].tolist()
+        r = d.xmat[s.root_body].tolist()
+        ox, oy, oz = d.site_xpos[s.gaze_origin_site].tolist()
+        # Head: horizontal angle about the base's yaw axis, vertical angle from the eye centre
+        # (both in the robot's root frame: R^T (p - root)).
+        px, py, pz = tx - rx, ty - ry, tz - rz
+        lx = r[0] * px + r[3] * py + r[6] * pz
+        ly = r[1] * px + r[4] * py + r[7] * pz
+        qx, qy, qz = ox - rx, oy - ry, oz - rz
+        olx = r[0] * qx + r[3] * qy + r[6] * qz
+        oly = r[1] * qx + r[4] * qy + r[7] * qz
+        dz = (r[2] * px + r[5] * py + r[8] * pz) - (r[2] * qx + r[5] * qy + r[8] * qz)
+        yaw = math.atan2(ly, lx)
+        pitch = math.atan2(dz, math.hypot(lx - olx, ly - oly))
         if abs(yaw - self._head_yaw_goal) > math.radians(cfg.head_yaw_deadband_deg):
             self._head_yaw_goal = yaw
         if abs(pitch - self._pitch_goal) > math.radians(cfg.head_pitch_deadband_deg):
             self._pitch_goal = pitch
+        lows, highs = self._lows, self._highs
         if cfg.use_base:
-            goal[_I["base_yaw"]] = self._head_yaw_goal
+            goal[_BASE] = min(max(self._head_yaw_goal, lows[_BASE]), highs[_BASE])
         neck = self._pitch_goal * cfg.neck_share if cfg.use_neck else 0.0
-        neck = min(max(neck, s.lows[_I["neck_tilt"]]), s.highs[_I["neck_tilt"]])
-        goal[_I["neck_tilt"]] = neck
+        neck = min(max(neck, lows[_NECK]), highs[_NECK])
+        goal[_NECK] = neck
         if cfg.use_eyes:
-            goal[_I["eyes_tilt"]] = self._pitch_goal - neck
-            goal[_I["eyes_roll"]] = math.radians(cfg.roll_deg)
-            goal[_I["eyes_stroke"]] = cfg.stroke
+            goal[_TILT] = min(max(self._pitch_goal - neck, lows[_TILT]), highs[_TILT])
+            goal[_ROLL] = min(max(math.radians(cfg.roll_deg), lows[_ROLL]), highs[_ROLL])
+            goal[_STROKE] = min(max(cfg.stroke, lows[_STROKE]), highs[_STROKE])
         # Pupils: aim the ray in the eye unit's current frame, so they absorb the head's lag.
         if cfg.use_pupils:
-            eye_rot = d.xmat[s.eye_body].reshape(3, 3)
-            e = eye_rot.T @ (target - d.site_xpos[s.gaze_origin_site])
-            if e[0] > 1e-6:
-                goal[_I["pupil_horizontal"]] = s.pupil_depth * e[1] / e[0]
-                goal[_I["pupil_vertical"]] = s.pupil_depth * e[2] / e[0]
-        np.clip(goal, s.lows, s.highs, out=goal)
+            e = d.xmat[s.eye_body].tolist()
+            wx, wy, wz = tx - ox, ty - oy, tz - oz
+            ex = e[0] * wx + e[3] * wy + e[6] * wz
+            if ex > 1e-6:
+                ey = e[1] * wx + e[4] * wy + e[7] * wz
+                ez = e[2] * wx + e[5] * wy + e[8] * wz
+                depth = s.pupil_depth
+                goal[_PH] = min(max(depth * ey / ex, lows[_PH]), highs[_PH])
+                goal[_PV] = min(max(depth * ez / ex, lows[_PV]), highs[_PV])

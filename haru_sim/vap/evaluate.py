@@ -1,0 +1,198 @@
+"""Offline MM-VAP evaluation (zero-shot events, thresholds tuned on validation) and annotation.
+
+* ``model_outputs(model, dialogue)``: the model run offline over a whole dialogue, in blocks
+  when it is long: ``va_probs (T, 2)`` and ``vap_probs (T, 256)`` on the dialogue's voice
+  activity frames (``T = dialogue.n_frames(frame_hz)``).
+* ``evaluate_model(model, val, test)``: events from each dialogue's OWN voice activity
+  (``events.extract_events``), zero-shot scores from the predicted distribution
+  (``zero_shot.zero_shot_scores``), pooled per split; thresholds tuned on ``val`` only and applied
+  unchanged to ``test`` (``metrics.evaluate_events``). Returns one ``EventTable`` row.
+* ``evaluate_models`` builds the table with one row per model, named by its variant
+  ("VA history only", "audio only", "audio+face"): the baselines are the other variants trained
+  with the same recipe (``train.train_variants``), run through exactly the same code.
+* ``annotate(model, dialogues, out_dir)``: one ``<id>.npz`` per dialogue with the per-frame
+  outputs the environment reads; dialogues already written are skipped (resumable, each file
+  written atomically).
+
+Blocks: a dialogue longer than ``block_seconds`` is run in blocks, each preceded by
+``context_frames`` of left context whose outputs are discarded. With a context at least the
+model's ``receptive_field_frames()`` (the default when that bound is finite) the block outputs
+equal one pass over the whole dialogue, because the model is causal with bounded memory.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from haru_sim.dialogue.model import Dialogue
+from haru_sim.vap.data import ChunkConfig, load_window
+from haru_sim.vap.events import EventConfig, extract_events
+from haru_sim.vap.metrics import EventResult, EventTable, evaluate_events
+from haru_sim.vap.model import MMVAP, MMVAPConfig
+from haru_sim.vap.zero_shot import EventScores, concat_scores, frame_scores, zero_shot_scores
+
+__all__ = ["VARIANT_ROWS", "variant_of", "row_name", "model_outputs", "split_scores",
+           "evaluate_model", "evaluate_models", "annotate", "AnnotateReport", "annotation_path"]
+
+# Row names of the results table, in the order the table shows them.
+VARIANT_ROWS: dict[str, str] = {"va": "VA history only", "audio": "audio only",
+                                "audio_face": "audio+face"}
+
+
+def variant_of(config: MMVAPConfig) -> str:
+    """The variant name of a model config ("va", "audio", "audio_face"; "audio_va", ... for
+    combinations the presets do not name)."""
+    if config.use_audio and config.use_face:
+        return "audio_face" + ("_va" if config.use_va else "")
+    if config.use_audio:
+        return "audio" + ("_va" if config.use_va else "")
+    return "va"
+
+
+def row_name(config: MMVAPConfig) -> str:
+    v = variant_of(config)
+    return VARIANT_ROWS.get(v, v)
+
+
+def _as_batch(x: torch.Tensor | None) -> torch.Tensor | None:
+    return None if x is None else x.unsqueeze(0)
+
+
+@torch.no_grad()
+def model_outputs(model: MMVAP, dialogue: Dialogue, *, block_seconds: float = 120.0,
+                  context_frames: int | None = None) -> dict[str, np.ndarray]:
+    """``{"va_probs": (T, 2), "vap_probs": (T, 256)}`` float32 over the whole dialogue.
+
+    ``context_frames``: left context of each block after the first (default: the model's
+    receptive field, capped at one block when the encoder declares no bound).
+    """
+    c = model.config
+    cfg = ChunkConfig.from_model(c, chunk_seconds=max(block_seconds, 1.0 / c.frame_hz))
+    step = cfg.frame_step
+    model.eval()
+    full_va = dialogue.va_frames(c.frame_hz)
+    n = len(full_va)
+    block = cfg.chunk_frames
+    if context_frames is None:
+        context_frames = min(model.receptive_field_frames(), block)
+    context = -(-int(context_frames) // step) * step  # a whole number of face frames
+    va_probs = np.zeros((n, 2), dtype=np.float32)
+    vap_probs = np.zeros((n, model.vap_head.out_features), dtype=np.float32)
+    for start in range(0, n, block):
+        end = min(n, start + block)
+        lead = 0 if start == 0 else min(start, context)
+        win = load_window(dialogue, start - lead, end - start + lead, cfg, full_va)
+        out = model(audio=_as_batch(win.audio), va=_as_batch(win.va),
+                    faces=_as_batch(win.faces), face_mask=_as_batch(win.face_mask))
+        va_probs[start:end] = torch.sigmoid(out.va_logits[0, lead:]).numpy()
+        vap_probs[start:end] = torch.softmax(out.vap_logits[0, lead:], dim=-1).numpy()
+    return {"va_probs": va_probs, "vap_probs": vap_probs}
+
+
+def split_scores(model: MMVAP, dialogues: Iterable[Dialogue],
+                 event_config: EventConfig | None = None, *,
+                 block_seconds: float = 120.0) -> dict[str, EventScores]:
+    """Zero-shot scores of every event type, pooled over ``dialogues``."""
+    ev_cfg = event_config or EventConfig(frame_rate=model.config.frame_hz)
+    per = []
+    for d in dialogues:
+        probs = model_outputs(model, d, block_seconds=block_seconds)["vap_probs"]
+        events = extract_events(d.va_frames(model.config.frame_hz), ev_cfg)
+        per.append(zero_shot_scores(torch.from_numpy(probs), events))
+    return concat_scores(per)
+
+
+def evaluate_model(model: MMVAP, val_dialogues: Iterable[Dialogue],
+                   test_dialogues: Iterable[Dialogue], *,
+                   event_config: EventConfig | None = None,
+                   fixed_thresholds: Mapping[str, float] | None = None,
+                   average: str = "weighted", block_seconds: float = 120.0
+                   ) -> dict[str, EventResult]:
+    """One ``EventTable`` row: thresholds tuned on ``val_dialogues`` only, scored on
+    ``test_dialogues``. Events with no sample in either split are left out of the row."""
+    val = split_scores(model, val_dialogues, event_config, block_seconds=block_seconds)
+    test = split_scores(model, test_dialogues, event_config, block_seconds=block_seconds)
+    return evaluate_events(val, test, fixed_thresholds, average)
+
+
+def evaluate_models(models: Mapping[str, MMVAP] | Sequence[MMVAP],
+                    val_dialogues: Iterable[Dialogue], test_dialogues: Iterable[Dialogue], *,
+                    title: str = "", **kwargs) -> EventTable:
+    """The results table, one row per model. A sequence of models is named by variant
+    (``VARIANT_ROWS``) and ordered VA only, audio only, audio+face; repeated names get a
+    number. ``val_dialogues`` / ``test_dialogues`` are iterated once per model (pass lists, or
+    re-iterable lazy collections, not one-shot generators)."""
+    if isinstance(models, Mapping):
+        named = list(models.items())
+    else:
+        order = list(VARIANT_ROWS.values())
+        ranked = sorted(models, key=lambda m: (order.index(row_name(m.config))
+                                               if row_name(m.config) in order else len(order)))
+        named, seen = [], {}
+        for m in ranked:
+            name = row_name(m.config)
+            seen[name] = seen.get(name, 0) + 1
+            named.append((name if seen[name] == 1 else f"{name} ({seen[name]})", m))
+    table = EventTable(title=title)
+    for name, model in named:
+        table.add(name, evaluate_model(model, val_dialogues, test_dialogues, **kwargs))
+    return table
+
+
+# ---- annotation cache ------------------------------------------------------------------------
+@dataclass
+class AnnotateReport:
+    """Files written now and files that were already there (skipped)."""
+
+    written: list[Path] = field(default_factory=list)
+    skipped: list[Path] = field(default_factory=list)
+
+
+def annotation_path(out_dir: str | Path, dialogue_id: str) -> Path:
+    """``out_dir/<id>.npz`` with characters unsafe in file names replaced by ``_``."""
+    return Path(out_dir) / (re.sub(r"[^A-Za-z0-9._@-]", "_", dialogue_id) + ".npz")
+
+
+def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *,
+             include_vap: bool = False, overwrite: bool = False, block_seconds: float = 120.0,
+             progress: bool = False) -> AnnotateReport:
+    """Cache per-dialogue model outputs as ``out_dir/<id>.npz``.
+
+    Arrays (float32, one row per voice-activity frame at ``frame_hz``): ``va_probs (T, 2)``,
+    ``p_now (T, 2)``, ``p_future (T, 2)``, ``p_bc (T, 2)`` (the per-frame event probabilities
+    the zero-shot events read: S/H from ``p_now``, S-pred/S-L/overlap from ``p_future``, BC-pred
+    from ``p_bc``), ``vap_probs (T, 256)`` when ``include_vap``; scalars ``frame_hz`` and
+    ``variant``. An existing file is skipped unless ``overwrite``: files are written to a
+    temporary name and renamed, so an existing file is always complete.
+    """
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = AnnotateReport()
+    for d in tqdm(dialogues, desc="annotate", unit="dialogue", disable=not progress, leave=False):
+        path = annotation_path(out, d.id)
+        if path.exists() and not overwrite:
+            report.skipped.append(path)
+            continue
+        outputs = model_outputs(model, d, block_seconds=block_seconds)
+        scores = frame_scores(torch.from_numpy(outputs["vap_probs"]))
+        arrays = {"va_probs": outputs["va_probs"],
+                  **{k: v.astype(np.float32) for k, v in scores.items()},
+                  "frame_hz": np.float64(model.config.frame_hz),
+                  "variant": np.array(variant_of(model.config))}
+        if include_vap:
+            arrays["vap_probs"] = outputs["vap_probs"]
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("wb") as fh:  # a file handle: np.savez would append ".npz" to a name
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+        report.written.append(path)
+    return report

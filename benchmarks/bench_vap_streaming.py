@@ -26,17 +26,30 @@ import resource
 import statistics
 import time
 
-FACE = 64
+# --model sets this (children are spawned and inherit the environment).
+MODEL_ENV = "HARU_SIM_BENCH_MODEL"
 
 
 def _setup(threads: int, variant: str = "audio_face"):
+    import os
+
     import torch
 
     torch.set_num_threads(threads)
-    from haru_sim.vap.model import MMVAP, MMVAPConfig
+    from haru_sim.vap.model import MMVAP, MMVAPConfig, load_model
 
     torch.manual_seed(0)
-    model = MMVAP(MMVAPConfig.variant(variant)).eval()
+    path = os.environ.get(MODEL_ENV)
+    if path and variant == "audio_face":
+        model, _ = load_model(path)
+        return torch, model.eval()
+    config = MMVAPConfig.variant(variant)
+    if path:  # the other variants at the shipped model's size
+        base, _ = load_model(path)
+        config = MMVAPConfig.variant(variant, **{
+            k: v for k, v in base.config.to_dict().items()
+            if k not in ("use_audio", "use_face", "use_va")})
+    model = MMVAP(config).eval()
     return torch, model
 
 
@@ -47,7 +60,7 @@ def run_variant(threads: int, variant: str, seconds: float, queue) -> None:
 
     c = model.config
     n = int(seconds * c.frame_hz)
-    audio, _, _ = _inputs(torch, n, c.hop)
+    audio, _, _ = _inputs(torch, n, c.hop, c.face_size)
     va = (torch.rand(n, 2) > 0.5).float()
     streamer = StreamingMMVAP(model)
     lat = []
@@ -60,10 +73,10 @@ def run_variant(threads: int, variant: str, seconds: float, queue) -> None:
     queue.put(res)
 
 
-def _inputs(torch, n_frames: int, hop: int):
+def _inputs(torch, n_frames: int, hop: int, face: int = 64):
     g = torch.Generator().manual_seed(0)
     audio = torch.randn(2, n_frames * hop, generator=g) * 0.1
-    faces = torch.randint(0, 256, (2, n_frames // 2, FACE, FACE), generator=g, dtype=torch.uint8)
+    faces = torch.randint(0, 256, (2, n_frames // 2, face, face), generator=g, dtype=torch.uint8)
     mask = torch.rand(2, n_frames // 2, generator=g) > 0.1
     return audio, faces, mask
 
@@ -90,7 +103,7 @@ def run_stream(threads: int, seconds: float, queue) -> None:
 
     c = model.config
     n = int(seconds * c.frame_hz)
-    audio, faces, mask = _inputs(torch, n, c.hop)
+    audio, faces, mask = _inputs(torch, n, c.hop, c.face_size)
     rss_base = _rss_mb()
     streamer = StreamingMMVAP(model)
     outputs = torch.empty(n, 256)  # preallocated, so the RSS trace shows the streamer alone
@@ -127,7 +140,7 @@ def run_recompute(threads: int, frames: int, queue) -> None:
     c = model.config
     w = c.context_frames
     n = w + frames
-    audio, faces, mask = _inputs(torch, n, c.hop)
+    audio, faces, mask = _inputs(torch, n, c.hop, c.face_size)
     rss_base = _rss_mb()
     lat, last = [], []
     for t in range(w, n):  # the buffer is full: the steady state of a long stream
@@ -157,7 +170,7 @@ def run_training_cost(threads: int, steps: int, queue) -> None:
     c = model.config
     model.train()
     b, t = 4, 10 * c.frame_hz  # four 10 s chunks
-    audio, faces, mask = _inputs(torch, t, c.hop)
+    audio, faces, mask = _inputs(torch, t, c.hop, c.face_size)
     audio = audio.expand(b, -1, -1).contiguous()
     faces = faces.expand(b, -1, -1, -1, -1).contiguous()
     mask = mask.expand(b, -1, -1).contiguous()
@@ -195,7 +208,12 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="5 s stream, 5 recompute frames")
     ap.add_argument("--json", help="also write the figures to this file")
+    ap.add_argument("--model", help="benchmark this model file (default: an untrained default-size model)")
     args = ap.parse_args()
+    if args.model:
+        import os
+
+        os.environ[MODEL_ENV] = args.model
     if args.quick:
         args.seconds, args.recompute_frames, args.train_steps = 5.0, 5, 1
 
@@ -205,7 +223,7 @@ def main() -> None:
     variants = {v: _in_child(run_variant, args.threads, v, min(args.seconds, 20.0))
                 for v in ("audio", "va")}
 
-    print(f"MM-VAP audio+face, default size: {stream['params']:,} parameters "
+    print(f"MM-VAP audio+face, {'model ' + args.model if args.model else 'default size'}: {stream['params']:,} parameters "
           f"({stream['params'] * 4 / 1e6:.1f} MB float32), 50 Hz, context "
           f"{stream['context_s']:.0f} s, receptive field {stream['receptive_field_frames']} "
           f"frames, {args.threads} CPU thread(s)")

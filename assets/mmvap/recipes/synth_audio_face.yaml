@@ -12,6 +12,9 @@ model:
   # 1024-point FFT and 64 mel bins: finer low-frequency resolution for turn-final intonation.
   n_fft: 1024
   n_mels: 64
+  # Face crops are rendered at 64x64 and read at 32x32: the mouth and head pose stay visible,
+  # and the face CNN costs a quarter.
+  face_size: 32
 chunk_seconds: 10.0
 batch_size: 4
 lr: 0.001

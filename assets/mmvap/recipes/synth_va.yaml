@@ -16,7 +16,7 @@ chunk_seconds: 10.0
 batch_size: 4
 lr: 0.001
 warmup_steps: 50
-steps: 1200
+steps: 600
 checkpoint_every: 100
 seed: 0
 threads: 1

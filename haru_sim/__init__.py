@@ -17,3 +17,12 @@ if os.environ.get("MUJOCO_GL") in ("egl", "osmesa") and "PYOPENGL_PLATFORM" not 
     os.environ["PYOPENGL_PLATFORM"] = os.environ["MUJOCO_GL"]
 
 __version__ = "0.1.0"
+
+# Register the environment on import (Gymnasium 1.x reads no plugin entry points): users call
+# ``gym.register_envs(haru_sim)`` and ``gym.make("haru_sim/Mediation-v0")``. The string entry
+# point keeps MuJoCo and torch from being imported until an environment is made.
+import gymnasium as _gymnasium  # noqa: E402
+
+ENV_ID = "haru_sim/Mediation-v0"
+if ENV_ID not in _gymnasium.registry:
+    _gymnasium.register(id=ENV_ID, entry_point="haru_sim.env.mediation_env:HaruMediationEnv")

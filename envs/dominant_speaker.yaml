@@ -1,0 +1,9 @@
+# One person dominates: a corpus synthesised with dominance 0.8 (speaker A gets longer and more
+# turns); write it with
+#   haru-sim corpus synth --out corpora/synth_dominant --minutes 30 --dominance 0.8 --faces
+# and annotate it with `haru-sim vap annotate`. The scorer's dominance opportunities start at a
+# 70 % share of the last 60 s (ScoringConfig).
+corpus: corpora/synth_dominant
+annotations: corpora/synth_dominant/annotations
+episode_seconds: 60.0
+perception: precomputed

@@ -1,0 +1,8 @@
+# Real timing: Switchboard validation calls (../shared/swb, voice activity only: no audio and no
+# faces; the people are animated from voice activity). Perception from voice activity alone:
+# the VA-only MM-VAP when `model` names one, else the documented history heuristic.
+corpus: "swb:val"
+swb_limit: 200
+episode_seconds: 120.0
+perception: va_only
+model: null

@@ -1,0 +1,24 @@
+"""The HaruMediation Gymnasium environment and its registration.
+
+Importing this package registers ``haru_sim/Mediation-v0`` (no ``max_episode_steps``: the
+environment truncates itself at the end of the dialogue window)::
+
+    import gymnasium as gym
+    import haru_sim.env  # or: gym.register_envs(haru_sim.env)
+    env = gym.make("haru_sim/Mediation-v0", preset="default")
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from haru_sim.env.config import EnvConfig, load_config, preset_names
+from haru_sim.env.mediation_env import OBS_BLOCKS, REWARD_TERMS, HaruMediationEnv
+
+ENV_ID = "haru_sim/Mediation-v0"
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="haru_sim.env.mediation_env:HaruMediationEnv")
+
+__all__ = ["ENV_ID", "OBS_BLOCKS", "REWARD_TERMS", "EnvConfig", "HaruMediationEnv",
+           "load_config", "preset_names"]

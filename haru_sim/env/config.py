@@ -1,0 +1,208 @@
+"""Every parameter of the mediation environment, in one dataclass, loaded from a preset.
+
+A preset is a YAML file ``envs/<name>.yaml`` (``haru_sim.paths.ENVS_DIR``) holding a mapping of
+:class:`EnvConfig` fields; fields it leaves out keep the dataclass defaults. Constructor
+keyword arguments override the preset::
+
+    cfg = load_config("noisy_room", audio_snr_db=0.0)
+
+An unknown preset or field is a :class:`~haru_sim.errors.ConfigError` that lists the valid
+names; so is a value out of range (``EnvConfig.validate``).
+
+Paths (``corpus``, ``annotations``, ``model``) that are relative are looked up in the current
+folder first, then under the repository root (``haru_sim.paths.REPO_ROOT``), so the shipped
+presets work from anywhere. ``corpus`` may also be ``"swb:val"`` / ``"swb:train"``: the
+Switchboard calls in ``haru_sim.dialogue.switchboard.swb_root()`` (voice activity only).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from haru_sim.errors import ConfigError
+from haru_sim.mediation.scoring import ScoringConfig
+from haru_sim.paths import ENVS_DIR, REPO_ROOT
+
+PHYSICS_TIMESTEP = 0.002  # the MJCF's timestep; control and motor periods must be multiples
+PERCEPTION_MODES = ("precomputed", "live", "oracle", "va_only")
+OBS_MODES = ("box", "dict")
+ACTION_MODES = ("multidiscrete", "discrete", "joint")
+PHYSICS_MODES = ("mujoco", "kinematic")
+SPLITS = ("train", "validation", "val", "test")
+
+
+@dataclass
+class EnvConfig:
+    """Parameters of :class:`haru_sim.env.HaruMediationEnv` (see its docstring for their use).
+
+    Data: ``corpus`` (folder or "swb:val"/"swb:train"), ``split``, ``dialogue_id`` (None: drawn
+    at reset), ``episode_seconds`` (None: the whole dialogue), ``swb_limit`` (how many
+    Switchboard calls to read).
+    Perception: ``perception`` mode, ``annotations`` folder (precomputed), ``model`` file
+    (live; va_only optional), ``torch_threads`` (live / va_only models: set
+    ``torch.set_num_threads`` to this when not None; one thread is fastest for frame-at-a-time
+    inference, and several threads on a busy machine stall), ``perception_latency_s``, ``audio_snr_db`` (None = clean),
+    ``face_dropout`` (probability per face frame and person), ``av_desync_s`` (video behind
+    audio, seconds; live mode), ``face_view_margin`` (fraction of the eye camera's half-view
+    trimmed on every side before a face counts as in view).
+    Robot: ``control_hz``, ``motor_speed_scale``, ``motor_rate_hz`` (100 Hz, or 20 Hz for speed),
+    ``physics`` ("mujoco" dynamics, or "kinematic": joints set to the ramped setpoints, no
+    dynamics; faster), ``gaze_tolerance_deg``.
+    Task: ``intervention_s``, ``scoring`` (other :class:`ScoringConfig` fields), the reward
+    weights ``reward_*``.
+    Spaces and rendering: ``obs_mode``, ``action_mode``, ``render_camera``, ``render_width``,
+    ``render_height``.
+    """
+
+    corpus: str = "corpora/synth60"
+    split: str = "train"
+    dialogue_id: str | None = None
+    episode_seconds: float | None = 60.0
+    swb_limit: int | None = 200
+    perception: str = "precomputed"
+    annotations: str | None = "corpora/synth60/annotations"
+    model: Any = None
+    torch_threads: int | None = 1
+    control_hz: float = 20.0
+    perception_latency_s: float = 0.0
+    audio_snr_db: float | None = None
+    face_dropout: float = 0.0
+    av_desync_s: float = 0.0
+    face_view_margin: float = 0.0
+    motor_speed_scale: float = 1.0
+    motor_rate_hz: float = 100.0
+    physics: str = "mujoco"
+    gaze_tolerance_deg: float = 5.0
+    intervention_s: float = 1.0
+    scoring: dict = field(default_factory=dict)
+    reward_gaze: float = 0.05
+    reward_appropriate: float = 1.0
+    reward_inappropriate: float = -1.0
+    reward_head_motion: float = -0.01
+    obs_mode: str = "box"
+    action_mode: str = "multidiscrete"
+    render_camera: str = "scene"
+    render_width: int = 640
+    render_height: int = 480
+
+    # -- derived -----------------------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def physics_steps_per_control(self) -> int:
+        return int(round(self.dt / PHYSICS_TIMESTEP))
+
+    def scoring_config(self) -> ScoringConfig:
+        return ScoringConfig(**{**self.scoring, "intervention_s": self.intervention_s})
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def validate(self) -> EnvConfig:
+        """Raise ConfigError for a value out of range; returns self."""
+        def choice(name: str, valid: tuple[str, ...]) -> None:
+            if getattr(self, name) not in valid:
+                raise ConfigError(f"{name}={getattr(self, name)!r} is not valid; choose from "
+                                  f"{', '.join(valid)}")
+
+        choice("perception", PERCEPTION_MODES)
+        choice("obs_mode", OBS_MODES)
+        choice("action_mode", ACTION_MODES)
+        choice("physics", PHYSICS_MODES)
+        choice("split", SPLITS)
+        if not self.control_hz > 0 or not _whole(self.dt / PHYSICS_TIMESTEP):
+            raise ConfigError(f"control_hz={self.control_hz}: the control period must be a whole "
+                              f"number of {PHYSICS_TIMESTEP * 1000:g} ms physics steps")
+        tick = 1.0 / self.motor_rate_hz if self.motor_rate_hz > 0 else math.inf
+        if not (_whole(tick / PHYSICS_TIMESTEP) and _whole(self.dt / tick)):
+            raise ConfigError(f"motor_rate_hz={self.motor_rate_hz}: a motor tick must be a whole "
+                              f"number of physics steps and the control period ({self.dt:g} s) a "
+                              "whole number of ticks (at 20 Hz control: 20 or 100 Hz)")
+        if self.perception_latency_s > 10.0:
+            raise ConfigError(f"perception_latency_s must be <= 10, got {self.perception_latency_s}")
+        for name in ("perception_latency_s", "av_desync_s", "face_view_margin"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.face_dropout <= 1.0:
+            raise ConfigError(f"face_dropout must be in [0, 1], got {self.face_dropout}")
+        if not self.motor_speed_scale > 0:
+            raise ConfigError(f"motor_speed_scale must be > 0, got {self.motor_speed_scale}")
+        if not self.intervention_s > 0:
+            raise ConfigError(f"intervention_s must be > 0, got {self.intervention_s}")
+        if self.episode_seconds is not None and self.episode_seconds < 2 * self.dt:
+            raise ConfigError(f"episode_seconds must be at least two control steps, got "
+                              f"{self.episode_seconds}")
+        valid_scoring = {f.name for f in fields(ScoringConfig)} - {"intervention_s"}
+        unknown = sorted(set(self.scoring) - valid_scoring)
+        if unknown:
+            raise ConfigError(f"unknown scoring option(s) {', '.join(unknown)}; valid: "
+                              f"{', '.join(sorted(valid_scoring))} (intervention_s is its own "
+                              "parameter)")
+        if self.perception == "live" and self.model is None:
+            raise ConfigError("perception='live' needs model= (an MM-VAP model file)")
+        if self.perception == "precomputed" and self.annotations is None:
+            raise ConfigError("perception='precomputed' needs annotations= (a folder written by "
+                              "`haru-sim vap annotate`)")
+        if not (0 < self.render_width <= 1920 and 0 < self.render_height <= 1080):
+            raise ConfigError("render_width/render_height must be within 1920 x 1080")
+        return self
+
+
+def _whole(x: float) -> bool:
+    return math.isfinite(x) and round(x) >= 1 and abs(x - round(x)) < 1e-6
+
+
+def field_names() -> list[str]:
+    return [f.name for f in fields(EnvConfig)]
+
+
+def preset_names(envs_dir: Path = ENVS_DIR) -> list[str]:
+    return sorted(p.stem for p in Path(envs_dir).glob("*.yaml"))
+
+
+def _check_keys(values: dict[str, Any], where: str) -> None:
+    valid = field_names()
+    unknown = sorted(set(values) - set(valid))
+    if unknown:
+        raise ConfigError(f"unknown environment parameter(s) {', '.join(unknown)} in {where}; "
+                          f"valid: {', '.join(valid)}")
+
+
+def read_preset(name: str, envs_dir: Path = ENVS_DIR) -> dict[str, Any]:
+    """The mapping stored in preset ``name`` (a name in ``envs/`` or a path to a YAML file)."""
+    path = Path(name)
+    if path.suffix not in (".yaml", ".yml"):
+        path = Path(envs_dir) / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown environment preset {name!r}; valid: "
+                          f"{', '.join(preset_names(envs_dir))} (or a path to a .yaml file)")
+    try:
+        values = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(values, dict):
+        raise ConfigError(f"{path}: a preset must be a mapping of parameters")
+    _check_keys(values, str(path))
+    return values
+
+
+def load_config(preset: str = "default", **overrides: Any) -> EnvConfig:
+    """Dataclass defaults <- preset ``preset`` <- ``overrides``; validated."""
+    _check_keys(overrides, "the keyword arguments")
+    values = {**read_preset(preset), **overrides}
+    return replace(EnvConfig(), **values).validate()
+
+
+def resolve_path(value: str | Path) -> Path:
+    """A relative path from the current folder if it exists there, else from the repo root."""
+    p = Path(value).expanduser()
+    if p.is_absolute() or p.exists():
+        return p
+    return REPO_ROOT / p

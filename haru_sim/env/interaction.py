@@ -1,0 +1,160 @@
+"""Causal interaction statistics of the conversation, one row per voice-activity frame.
+
+:class:`InteractionTracker` is fed one frame of (perceived) voice activity at a time and reads
+nothing else, so a statistic at frame ``t`` depends only on frames ``<= t``.
+:func:`interaction_stats` runs it over a whole array (the environment does this at reset when the
+perceived voice activity is known in advance). Columns, in :data:`COLUMNS` order:
+
+- ``speaking_share_A``, ``speaking_share_B``: each person's share of the speech frames in the
+  last ``window_s`` (60 s, like ``ScoringConfig.dominance_window_s``); 0.5 / 0.5 before anyone
+  has spoken in the window. Overlapping speech counts for both.
+- ``floor_acquisitions_per_min_A`` / ``_B``: how often each person took the floor in the last
+  ``window_s``, per minute. A causal floor: a person takes it once they have spoken alone for
+  ``floor_take_s`` (0.5 s) while someone else (or nobody) held it, so a short backchannel does
+  not take it. The rate divides by the elapsed time in the window, at least ``min_rate_s``
+  (10 s) so the first seconds do not produce huge rates.
+- ``current_mutual_silence_s``: seconds since both fell silent (0 while anyone speaks; before
+  the first speech: time since the start).
+- ``overlaps_per_min``: onsets of overlapping speech (both active where they were not in the
+  previous frame) in the last ``window_s``, per minute, with the same divisor.
+
+Voice activity counts as active where it is ``>= 0.5`` (a perceived probability is thresholded).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+COLUMNS: tuple[str, ...] = (
+    "speaking_share_A", "speaking_share_B",
+    "floor_acquisitions_per_min_A", "floor_acquisitions_per_min_B",
+    "current_mutual_silence_s", "overlaps_per_min",
+)
+
+
+@dataclass(frozen=True)
+class InteractionConfig:
+    frame_rate: float = 50.0
+    window_s: float = 60.0
+    floor_take_s: float = 0.5
+    min_rate_s: float = 10.0
+
+
+class InteractionTracker:
+    """Running statistics over a stream of voice-activity frames (see the module docstring)."""
+
+    def __init__(self, config: InteractionConfig | None = None):
+        self.config = config or InteractionConfig()
+        c = self.config
+        self._window = max(1, int(round(c.window_s * c.frame_rate)))
+        self._take = max(1, int(round(c.floor_take_s * c.frame_rate)))
+        self.reset()
+
+    def reset(self) -> None:
+        w = self._window
+        # Ring buffers of the last `window` frames: speech per person, acquisitions, overlaps.
+        self._speech = np.zeros((w, 2), dtype=np.int8)
+        self._acq = np.zeros((w, 2), dtype=np.int8)
+        self._ovl = np.zeros(w, dtype=np.int8)
+        self._sums = np.zeros(5, dtype=np.int64)  # speech A, B, acq A, B, overlaps
+        self._t = 0
+        self._run = [0, 0]  # frames each person has spoken alone in a row
+        self._holder = -1
+        self._silence = 0
+        self._both_prev = False
+
+    def update(self, va_frame) -> np.ndarray:
+        """Add one frame (``(2,)`` activity or probabilities); return the ``(6,)`` row."""
+        a = bool(va_frame[0] >= 0.5)
+        b = bool(va_frame[1] >= 0.5)
+        i = self._t % self._window
+        s = self._sums
+        # Drop the frame leaving the window from the running sums.
+        if self._t >= self._window:
+            s[0] -= self._speech[i, 0]
+            s[1] -= self._speech[i, 1]
+            s[2] -= self._acq[i, 0]
+            s[3] -= self._acq[i, 1]
+            s[4] -= self._ovl[i]
+        both = a and b
+        acq = [0, 0]
+        for k, active, other in ((0, a, b), (1, b, a)):
+            self._run[k] = self._run[k] + 1 if (active and not other) else 0
+            if self._run[k] >= self._take and self._holder != k:
+                self._holder = k
+                acq[k] = 1
+        ovl = int(both and not self._both_prev)
+        self._both_prev = both
+        self._speech[i] = (a, b)
+        self._acq[i] = acq
+        self._ovl[i] = ovl
+        s[0] += a
+        s[1] += b
+        s[2] += acq[0]
+        s[3] += acq[1]
+        s[4] += ovl
+        self._silence = 0 if (a or b) else self._silence + 1
+        self._t += 1
+        c = self.config
+        spoken = s[0] + s[1]
+        share = (s[0] / spoken, s[1] / spoken) if spoken else (0.5, 0.5)
+        elapsed_min = max(min(self._t, self._window) / c.frame_rate, c.min_rate_s) / 60.0
+        return np.array([share[0], share[1], s[2] / elapsed_min, s[3] / elapsed_min,
+                         self._silence / c.frame_rate, s[4] / elapsed_min], dtype=np.float32)
+
+
+def interaction_stats(va: np.ndarray, config: InteractionConfig | None = None) -> np.ndarray:
+    """``(n, 6)`` float32: the rows :class:`InteractionTracker` gives over ``va`` ``(n, 2)``,
+    computed with array operations (the environment calls this at every reset)."""
+    c = config or InteractionConfig()
+    w = max(1, int(round(c.window_s * c.frame_rate)))
+    take = max(1, int(round(c.floor_take_s * c.frame_rate)))
+    act = np.asarray(va) >= 0.5
+    n = len(act)
+    out = np.zeros((n, len(COLUMNS)), dtype=np.float32)
+    if n == 0:
+        return out
+    alone = act & ~act[:, ::-1]
+    # Floor acquisitions: the frames where a solo run reaches `take` frames; the holder changes
+    # only there, so a short sequential pass over those candidate frames is enough.
+    acq = np.zeros((n, 2), dtype=np.int64)
+    candidates = []
+    for k in (0, 1):
+        run = _run_lengths(alone[:, k])
+        candidates += [(int(t), k) for t in np.flatnonzero(run == take)]
+    holder = -1
+    for t, k in sorted(candidates):
+        if holder != k:
+            holder = k
+            acq[t, k] = 1
+    both = act[:, 0] & act[:, 1]
+    ovl = both & ~np.concatenate([[False], both[:-1]])
+
+    def windowed(x: np.ndarray) -> np.ndarray:
+        csum = np.cumsum(x, axis=0)
+        lagged = np.zeros_like(csum)
+        lagged[w:] = csum[:-w]
+        return csum - lagged
+
+    speech = windowed(act.astype(np.int64))
+    spoken = speech.sum(axis=1)
+    safe = np.maximum(spoken, 1)
+    out[:, 0] = np.where(spoken > 0, speech[:, 0] / safe, 0.5)
+    out[:, 1] = np.where(spoken > 0, speech[:, 1] / safe, 0.5)
+    elapsed_min = np.maximum(np.minimum(np.arange(1, n + 1), w) / c.frame_rate, c.min_rate_s) / 60
+    acq_w = windowed(acq)
+    out[:, 2] = acq_w[:, 0] / elapsed_min
+    out[:, 3] = acq_w[:, 1] / elapsed_min
+    out[:, 4] = _run_lengths(~act.any(axis=1)) / c.frame_rate
+    out[:, 5] = windowed(ovl.astype(np.int64)) / elapsed_min
+    return out
+
+
+def _run_lengths(x: np.ndarray) -> np.ndarray:
+    """Length of the run of True ending at each frame (0 where False)."""
+    x = np.asarray(x, dtype=bool)
+    idx = np.arange(1, len(x) + 1)
+    last_false = np.maximum.accumulate(np.where(x, 0, idx))
+    return idx - last_false

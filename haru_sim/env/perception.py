@@ -1,0 +1,446 @@
+"""What the robot perceives of the conversation: the observation's "vap" block per frame.
+
+Four modes behind one interface (:class:`Perception`), each producing, for every perception
+frame ``t`` (``frame_hz``, 50 Hz unless a model or annotation file says otherwise), the row
+:data:`VAP_COLUMNS` = ``va_prob_A, va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B,
+p_bc_A, p_bc_B``:
+
+- ``"precomputed"``: read from the ``<id>.npz`` that ``haru_sim.vap.evaluate.annotate`` wrote
+  (keys :data:`ANNOTATION_KEYS`; the file's ``frame_hz`` sets the perception frame rate, 50 Hz
+  when absent). The model saw every face and clean audio when the file was made, so gaze-dependent missing faces,
+  ``audio_snr_db``, ``face_dropout`` and ``av_desync_s`` do NOT change these numbers; they are
+  still reported in the "quality" block. Fast: the episode is indexing only.
+- ``"live"``: an MM-VAP model (``model``: a file for ``haru_sim.vap.model.load_model``, or an
+  ``MMVAP``) run frame by frame through ``haru_sim.vap.streaming.StreamingMMVAP`` as the
+  episode advances. Its input is degraded as the scenario says: white Gaussian noise added to
+  each channel at ``audio_snr_db`` relative to that channel's speech RMS (over its voice-active
+  frames in the episode), faces delayed by ``av_desync_s`` (the face frame shown at time t is
+  the one recorded at t - desync), each face frame dropped with probability ``face_dropout``,
+  and a face outside the robot's eye camera view (``haru_sim.robot.gaze.face_in_eye_view``,
+  evaluated at the control step in which the frame arrives) masked. ``p_bc`` is
+  ``haru_sim.vap.zero_shot.p_bc`` of the predicted distribution.
+- ``"oracle"``: the TRUE future. At frame t the projection state is read from the recording's
+  voice activity in the 2 s after t (``haru_sim.vap.codebook.ProjectionCodebook.project`` over the
+  whole dialogue, so a window's last 2 s see the real future after the window; only past the
+  recording's end is the future taken as silence). ``p_now`` / ``p_future`` are
+  ``haru_sim.vap.probabilities.p_now`` / ``p_future`` of that one-hot state, ``p_bc`` the
+  backchannel-state mask of ``haru_sim.vap.zero_shot.bc_state_mask`` (0 or 1), ``va_prob`` the
+  true current activity.
+- ``"va_only"``: from voice activity alone. With ``model`` (an MM-VAP "va" variant, e.g. the
+  Switchboard model) its outputs over the dialogue's true voice activity (the model is causal,
+  so one offline pass equals streaming). Without a model, a fixed history heuristic, exactly:
+  ``va_prob`` = the current frame's true activity; ``p_now`` = exponential moving averages of
+  each person's activity with time constant 0.3 s, normalised over the two (0.5 / 0.5 when the
+  sum is below 1e-3); ``p_future`` the same with time constant 1.5 s; ``p_bc`` = 0.
+
+Latency is a FIFO of ``d = round(perception_latency_s * frame_hz)`` frames between the
+perception and the observation (:class:`DelayLine`): the row observed at frame t is the one
+computed at frame ``t - d`` (:data:`NEUTRAL_ROW` before the FIFO has filled). For the modes
+whose rows are known at reset, running the FIFO over the rows is the same as shifting them by d
+frames, which is what is done (the tests check that the two agree).
+
+"quality" (:meth:`Perception.quality`): ``face_visible_A/B`` (inside the eye camera view now and
+the current face frame not dropped), ``audio_snr_A/B_db / 60`` (clean = 60 dB = 1.0, no audio
+at all = 0.0; clipped to [-1, 1]) and ``perception_latency_s``.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from haru_sim.dialogue.model import Dialogue
+from haru_sim.errors import ConfigError, RecordingError
+
+VAP_COLUMNS: tuple[str, ...] = ("va_prob_A", "va_prob_B", "p_now_A", "p_now_B",
+                                "p_future_A", "p_future_B", "p_bc_A", "p_bc_B")
+QUALITY_COLUMNS: tuple[str, ...] = ("face_visible_A", "face_visible_B", "audio_snr_A_db/60",
+                                    "audio_snr_B_db/60", "perception_latency_s")
+#: Keys of the annotation .npz (haru_sim.vap.evaluate.annotate), in VAP_COLUMNS order.
+ANNOTATION_KEYS: tuple[str, ...] = ("va_probs", "p_now", "p_future", "p_bc")
+#: What the robot "perceives" before its perception has produced anything.
+NEUTRAL_ROW = np.array([0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.0, 0.0], dtype=np.float32)
+CLEAN_SNR_DB = 60.0
+FACE_FPS = 25.0
+_CACHE_SIZE = 4
+
+
+@dataclass
+class Episode:
+    """The part of a dialogue an episode replays: frames ``[start, start + n)`` at
+    ``frame_hz`` of ``dialogue`` (never windowed: the oracle needs the future after it)."""
+
+    dialogue: Dialogue
+    start_s: float
+    duration_s: float
+
+
+class DelayLine:
+    """A FIFO of ``delay`` rows: ``push(row)`` returns the row pushed ``delay`` pushes ago."""
+
+    def __init__(self, delay: int, fill: np.ndarray = NEUTRAL_ROW):
+        self.delay = int(delay)
+        self._fill = np.asarray(fill, dtype=np.float32)
+        self._queue: deque[np.ndarray] = deque()
+
+    def reset(self) -> None:
+        self._queue.clear()
+
+    def push(self, row: np.ndarray) -> np.ndarray:
+        self._queue.append(np.asarray(row, dtype=np.float32))
+        if len(self._queue) > self.delay:
+            return self._queue.popleft()
+        return self._fill
+
+
+def delay_rows(rows: np.ndarray, delay: int, fill: np.ndarray = NEUTRAL_ROW) -> np.ndarray:
+    """What a :class:`DelayLine` of ``delay`` outputs for ``rows`` pushed in order."""
+    if delay <= 0:
+        return rows
+    out = np.empty_like(rows)
+    out[:delay] = fill
+    out[delay:] = rows[:-delay] if len(rows) > delay else rows[:0]
+    return out[: len(rows)]
+
+
+class _LRU(OrderedDict):
+    def get_or(self, key, make):
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        value = self[key] = make()
+        while len(self) > _CACHE_SIZE:
+            self.popitem(last=False)
+        return value
+
+
+class Perception:
+    """Base class: per-frame rows, the latency FIFO and the quality block.
+
+    The environment calls :meth:`reset` at the start of an episode, :meth:`advance` after each
+    control step with the number of perception frames completed so far and which faces the eye
+    camera sees, and :meth:`observe` for the delayed row of the last completed frame.
+    """
+
+    mode = "base"
+    #: True when the rows are known at reset (so the interaction statistics can be too).
+    offline = True
+
+    def __init__(self, *, latency_s: float = 0.0, audio_snr_db: float | None = None,
+                 face_dropout: float = 0.0, av_desync_s: float = 0.0):
+        self.latency_s = float(latency_s)
+        self.audio_snr_db = audio_snr_db
+        self.face_dropout = float(face_dropout)
+        self.av_desync_s = float(av_desync_s)
+        self.frame_hz = 50.0
+        self.rows = np.zeros((0, 8), np.float32)
+        self._face_drop = np.zeros((0, 2), bool)
+        self._has_audio = True
+
+    @property
+    def delay_frames(self) -> int:
+        return int(round(self.latency_s * self.frame_hz))
+
+    def n_frames(self, episode: Episode) -> int:
+        return int(round(episode.duration_s * self.frame_hz))
+
+    def start_frame(self, episode: Episode) -> int:
+        return int(round(episode.start_s * self.frame_hz))
+
+    def reset(self, episode: Episode, rng: np.random.Generator) -> None:
+        """Prepare an episode; ``rows`` holds the (delayed) rows once they are known."""
+        self._has_audio = episode.dialogue.audio is not None
+        n_face = int(np.ceil(episode.duration_s * FACE_FPS)) + 1
+        # Drawn in every mode (so the random stream does not depend on the mode).
+        self._face_drop = rng.random((n_face, 2)) < self.face_dropout
+        rows = self._compute_rows(episode, rng)
+        if rows is not None:  # clipped once here: the observation space is [0, 1]
+            self.rows = np.clip(delay_rows(rows, self.delay_frames), 0.0, 1.0)
+
+    def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray | None:
+        raise NotImplementedError
+
+    def advance(self, frames_done: int, faces_visible: tuple[bool, bool]) -> None:
+        """Process the frames up to ``frames_done`` (exclusive). Offline modes: nothing to do."""
+
+    def observe(self, frames_done: int) -> np.ndarray:
+        return self.rows[frames_done - 1] if frames_done > 0 else NEUTRAL_ROW
+
+    def face_dropped(self, t: float) -> tuple[bool, bool]:
+        """Whether the face frame on show at time ``t`` (the last completed one) is dropped."""
+        k = min(max(int(t * FACE_FPS + 1e-9) - 1, 0), len(self._face_drop) - 1)
+        return bool(self._face_drop[k, 0]), bool(self._face_drop[k, 1])
+
+    def quality(self, t: float, in_view: tuple[bool, bool]) -> np.ndarray:
+        dropped = self.face_dropped(t)
+        if not self._has_audio:
+            snr = 0.0
+        else:
+            snr = CLEAN_SNR_DB if self.audio_snr_db is None else min(self.audio_snr_db, CLEAN_SNR_DB)
+            snr = min(max(snr / CLEAN_SNR_DB, -1.0), 1.0)
+        return np.array([in_view[0] and not dropped[0], in_view[1] and not dropped[1],
+                         snr, snr, self.latency_s], dtype=np.float32)
+
+
+# ---- precomputed ---------------------------------------------------------------------------
+class PrecomputedPerception(Perception):
+    mode = "precomputed"
+
+    def __init__(self, annotations: str | Path, **kw: Any):
+        super().__init__(**kw)
+        self.annotations = Path(annotations)
+        if not self.annotations.is_dir():
+            raise ConfigError(f"{self.annotations}: annotation folder not found; write it with "
+                              "`haru-sim vap annotate --corpus DIR --model M --out DIR`")
+        self._cache = _LRU()
+
+    def _load(self, dialogue_id: str) -> tuple[np.ndarray, float]:
+        from haru_sim.vap.evaluate import annotation_path
+
+        path = annotation_path(self.annotations, dialogue_id)
+        if not path.is_file():
+            raise RecordingError(path, f"no annotation for dialogue {dialogue_id!r} (run "
+                                 "`haru-sim vap annotate` on this corpus)")
+        try:
+            with np.load(path) as z:
+                missing = [k for k in ANNOTATION_KEYS if k not in z.files]
+                if missing:
+                    raise RecordingError(path, f"missing arrays {missing}; has {sorted(z.files)}")
+                rows = np.concatenate([np.asarray(z[k], np.float32).reshape(-1, 2)
+                                       for k in ANNOTATION_KEYS], axis=1)
+                hz = float(z["frame_hz"]) if "frame_hz" in z.files else 50.0
+        except (OSError, ValueError) as exc:
+            raise RecordingError(path, f"unreadable annotation ({exc})") from exc
+        return rows, hz
+
+    def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
+        rows, hz = self._cache.get_or(episode.dialogue.id, lambda: self._load(episode.dialogue.id))
+        self.frame_hz = hz
+        f0, n = self.start_frame(episode), self.n_frames(episode)
+        out = np.repeat(NEUTRAL_ROW[None], n, axis=0)
+        have = max(0, min(n, len(rows) - f0))
+        out[:have] = rows[f0:f0 + have]
+        return out
+
+
+# ---- oracle --------------------------------------------------------------------------------
+def _state_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(256, 2)`` p_now, p_future and p_bc of every one-hot state."""
+    import torch
+
+    from haru_sim.vap.probabilities import p_future, p_now
+    from haru_sim.vap.zero_shot import bc_state_mask
+
+    eye = torch.eye(256, dtype=torch.float64)
+    return (p_now(eye).numpy().astype(np.float32), p_future(eye).numpy().astype(np.float32),
+            bc_state_mask(256).T.numpy().astype(np.float32))
+
+
+class OraclePerception(Perception):
+    mode = "oracle"
+
+    def __init__(self, **kw: Any):
+        super().__init__(**kw)
+        self._tables = _state_tables()
+
+    def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
+        from haru_sim.vap.codebook import ProjectionCodebook, encode_states
+
+        cb = ProjectionCodebook(self.frame_hz)
+        va = episode.dialogue.va_frames(self.frame_hz)
+        f0, n = self.start_frame(episode), self.n_frames(episode)
+        # Frames past the recording's end are silence (the conversation is over).
+        seg = np.zeros((n + cb.horizon + 1, 2), np.float32)
+        have = max(0, min(len(seg), len(va) - f0))
+        seg[:have] = va[f0:f0 + have]
+        bins, _ = cb.project(seg)
+        states = encode_states(bins[:n])
+        now, future, bc = self._tables
+        return np.concatenate([seg[:n], now[states], future[states], bc[states]], axis=1)
+
+
+# ---- voice activity only -------------------------------------------------------------------
+def va_history_rows(va: np.ndarray, frame_hz: float, tau_now: float = 0.3,
+                    tau_future: float = 1.5) -> np.ndarray:
+    """The model-free "va_only" rows (module docstring) of ``va`` ``(n, 2)``."""
+    from scipy.signal import lfilter
+
+    va = np.asarray(va, np.float64)
+    cols = [va]
+    for tau in (tau_now, tau_future):
+        a = np.exp(-1.0 / (tau * frame_hz))
+        ema = lfilter([1 - a], [1, -a], va, axis=0)
+        total = ema.sum(axis=1, keepdims=True)
+        share = np.where(total > 1e-3, ema / np.maximum(total, 1e-12), 0.5)
+        cols.append(share)
+    cols.append(np.zeros_like(va))
+    return np.concatenate(cols, axis=1).astype(np.float32)
+
+
+class VAOnlyPerception(Perception):
+    mode = "va_only"
+
+    def __init__(self, model: Any = None, **kw: Any):
+        super().__init__(**kw)
+        self.model = _load_model(model) if model is not None else None
+        if self.model is not None:
+            c = self.model.config
+            if c.use_audio or c.use_face or not c.use_va:
+                raise ConfigError("perception='va_only' needs a voice-activity-only MM-VAP "
+                                  "(the 'va' variant: use_audio=False, use_face=False, use_va=True)")
+            self.frame_hz = float(c.frame_hz)
+        self._cache = _LRU()
+
+    def _outputs(self, dialogue: Dialogue) -> np.ndarray:
+        from haru_sim.vap.evaluate import model_outputs
+        from haru_sim.vap.zero_shot import frame_scores
+
+        out = model_outputs(self.model, dialogue)
+        s = frame_scores(out["vap_probs"])
+        return np.concatenate([out["va_probs"], s["p_now"], s["p_future"], s["p_bc"]],
+                              axis=1).astype(np.float32)
+
+    def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
+        d = episode.dialogue
+        f0, n = self.start_frame(episode), self.n_frames(episode)
+        if self.model is not None:
+            rows = self._cache.get_or(d.id, lambda: self._outputs(d))
+        else:
+            va = d.va_frames(self.frame_hz)
+            rows = va_history_rows(va[f0:f0 + n], self.frame_hz)
+            f0 = 0
+        out = np.repeat(NEUTRAL_ROW[None], n, axis=0)
+        have = max(0, min(n, len(rows) - f0))
+        out[:have] = rows[f0:f0 + have]
+        return out
+
+
+# ---- live model ----------------------------------------------------------------------------
+def _load_model(model: Any):
+    from haru_sim.vap.model import MMVAP, load_model
+
+    if isinstance(model, MMVAP):
+        return model.eval()
+    from haru_sim.env.config import resolve_path
+
+    path = resolve_path(model)
+    if not path.is_file():
+        raise ConfigError(f"{path}: MM-VAP model file not found")
+    return load_model(path)[0].eval()
+
+
+def add_noise(audio: np.ndarray, va: np.ndarray, hop: int, snr_db: float,
+              rng: np.random.Generator) -> np.ndarray:
+    """``audio (2, n)`` plus white noise at ``snr_db`` below each channel's speech RMS (its
+    voice-active frames ``va (T, 2)``; the whole channel where it never speaks)."""
+    out = audio.astype(np.float32, copy=True)
+    for k in range(2):
+        active = np.repeat(va[:, k] >= 0.5, hop)[: audio.shape[1]]
+        x = audio[k, : len(active)][active] if active.any() else audio[k]
+        rms = float(np.sqrt(np.mean(np.square(x, dtype=np.float64)))) if x.size else 0.0
+        std = rms / 10 ** (snr_db / 20.0)
+        out[k] += (std * rng.standard_normal(audio.shape[1])).astype(np.float32)
+    return out
+
+
+class LivePerception(Perception):
+    mode = "live"
+    offline = False
+
+    def __init__(self, model: Any, **kw: Any):
+        super().__init__(**kw)
+        import torch
+
+        from haru_sim.vap.streaming import StreamingMMVAP
+
+        self.model = _load_model(model)
+        self.config = self.model.config
+        self.frame_hz = float(self.config.frame_hz)
+        self.streamer = StreamingMMVAP(self.model)
+        self._torch = torch
+        from haru_sim.vap.zero_shot import bc_state_mask
+
+        # zero_shot.p_bc with its state mask built once, not per frame.
+        self._bc_mask = bc_state_mask(self.model.vap_head.out_features).T.float()
+        self.last_face_present = np.zeros(2, bool)
+
+    def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> None:
+        from haru_sim.vap.data import ChunkConfig, load_window
+
+        c = self.config
+        n = self.n_frames(episode)
+        cfg = ChunkConfig.from_model(c, chunk_seconds=max(n, 2) / c.frame_hz)
+        win = load_window(episode.dialogue, self.start_frame(episode), n, cfg)
+        self._va = win.va.numpy()
+        self._audio = None
+        if win.audio is not None:
+            audio = win.audio.numpy()
+            if self.audio_snr_db is not None:
+                audio = add_noise(audio, self._va, c.hop, self.audio_snr_db, rng)
+            self._audio = self._torch.from_numpy(audio)
+        self._faces = self._mask = None
+        if win.faces is not None:
+            faces, mask = win.faces, win.face_mask.numpy().copy()
+            shift = int(round(self.av_desync_s * c.face_fps))
+            if shift > 0:  # video behind audio: frame k shows what was recorded at k - shift
+                faces = self._torch.roll(faces, shift, dims=1)
+                mask = np.roll(mask, shift, axis=1)
+                mask[:, :shift] = False
+            k = mask.shape[1]
+            drop = self._face_drop[:k].T if len(self._face_drop) >= k else np.zeros_like(mask)
+            self._faces, self._mask = faces, mask & ~drop
+        self.streamer.reset()
+        self._fifo = DelayLine(self.delay_frames)
+        self._done = 0
+        self._n = n
+        return None
+
+    def reset(self, episode: Episode, rng: np.random.Generator) -> None:
+        super().reset(episode, rng)
+        # Filled frame by frame with the FIFO's output as the episode advances.
+        self.rows = np.repeat(NEUTRAL_ROW[None], self._n, axis=0)
+
+    def advance(self, frames_done: int, faces_visible: tuple[bool, bool]) -> None:
+        from haru_sim.vap.streaming import face_frames_due
+
+        torch = self._torch
+        c = self.config
+        visible = np.asarray(faces_visible, bool)
+        while self._done < min(frames_done, self._n):
+            t = self._done
+            hop = None if self._audio is None else self._audio[:, t * c.hop:(t + 1) * c.hop]
+            face = present = None
+            if self._faces is not None:
+                due = [k for k in face_frames_due(t, c.frame_hz, c.face_fps)
+                       if k < self._faces.shape[1]]
+                if due:
+                    face = self._faces[:, due].transpose(0, 1)
+                    pres = self._mask[:, due].T & visible[None, :]
+                    self.last_face_present = pres[-1]
+                    present = torch.from_numpy(pres)
+            out = self.streamer.step(hop, torch.from_numpy(self._va[t]), face, present)
+            row = np.concatenate([out.va_probs.numpy(), out.p_now.numpy(), out.p_future.numpy(),
+                                  (out.vap_probs @ self._bc_mask).numpy()]).astype(np.float32)
+            np.clip(row, 0.0, 1.0, out=row)
+            self.rows[t] = self._fifo.push(row)
+            self._done += 1
+
+
+def make_perception(mode: str, *, annotations: str | Path | None = None, model: Any = None,
+                    **kw: Any) -> Perception:
+    """The :class:`Perception` of ``mode`` ("precomputed", "live", "oracle", "va_only")."""
+    if mode == "precomputed":
+        from haru_sim.env.config import resolve_path
+
+        return PrecomputedPerception(resolve_path(annotations), **kw)
+    if mode == "live":
+        return LivePerception(model, **kw)
+    if mode == "oracle":
+        return OraclePerception(**kw)
+    if mode == "va_only":
+        return VAOnlyPerception(model, **kw)
+    raise ConfigError(f"unknown perception mode {mode!r}; valid: precomputed, live, oracle, va_only")

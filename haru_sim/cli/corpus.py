@@ -32,6 +32,8 @@ def register(subparsers) -> None:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--dialogue-minutes", type=float, default=3.0, help="length of each session")
     s.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
+    s.add_argument("--splits", default="0.8,0.1,0.1",
+                   help="train,validation,test fractions of the sessions (default 0.8,0.1,0.1)")
     for opt, _, h in _TIMING_KNOBS + _CUE_KNOBS:
         s.add_argument(opt, type=float, default=None, help=h)
     s.add_argument("--faces", action="store_true",
@@ -42,6 +44,7 @@ def register(subparsers) -> None:
     f.add_argument("dir", help="corpus folder (with manifest.json)")
     f.add_argument("--size", type=int, default=64, help="face crop side in pixels (default 64)")
     f.add_argument("--force", action="store_true", help="re-render sessions that have faces")
+    f.add_argument("--split", default=None, help="only this split (train, validation, test)")
     f.set_defaults(func=_faces)
     t = sub.add_parser("stats", help="turn-taking statistics beside Switchboard and published figures")
     t.add_argument("dir", help="corpus folder (with manifest.json)")
@@ -62,7 +65,9 @@ def _synth(args: argparse.Namespace) -> int:
                                    for o, f, _ in _CUE_KNOBS
                                    if getattr(args, o[2:].replace("-", "_")) is not None})
     cfg = SynthConfig(timing=timing, cues=cues, dialogue_minutes=args.dialogue_minutes)
-    corpus = synthesize_corpus(args.out, args.minutes, seed=args.seed, config=cfg, workers=args.workers)
+    fractions = _fractions(args.splits)
+    corpus = synthesize_corpus(args.out, args.minutes, seed=args.seed, config=cfg,
+                               workers=args.workers, fractions=fractions)
     print(f"wrote {len(corpus)} sessions to {corpus.root} "
           f"(train {len(corpus.splits['train'])}, validation {len(corpus.splits['validation'])}, "
           f"test {len(corpus.splits['test'])})")
@@ -71,7 +76,19 @@ def _synth(args: argparse.Namespace) -> int:
     return 0
 
 
-def render_corpus_faces(root, *, size: int = 64, force: bool = False) -> int:
+def _fractions(text: str) -> tuple[float, float, float]:
+    from haru_sim.errors import ConfigError
+
+    try:
+        parts = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3 or min(parts) < 0 or abs(sum(parts) - 1.0) > 1e-6:
+        raise ConfigError(f"--splits must be three non-negative fractions summing to 1, got {text!r}")
+    return parts  # type: ignore[return-value]
+
+
+def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str | None = None) -> int:
     """Render the face streams of every session of a corpus that has none yet; returns how
     many sessions were rendered. Sessions are written one by one, so a killed run resumes."""
     from pathlib import Path
@@ -82,7 +99,15 @@ def render_corpus_faces(root, *, size: int = 64, force: bool = False) -> int:
     from haru_sim.robot.faces import FaceRenderer, render_face_streams
 
     corpus = Corpus.open(root)
-    todo = [s for s in corpus.sessions
+    sessions = corpus.sessions
+    if split is not None:
+        key = "validation" if split == "val" else split
+        if key not in corpus.splits:
+            from haru_sim.errors import ConfigError
+
+            raise ConfigError(f"unknown split {split!r}; {root} has {sorted(corpus.splits)}")
+        sessions = corpus.splits[key]
+    todo = [s for s in sessions
             if force or not all((Path(root) / s / f"faces_{k}.npz").exists() for k in "AB")]
     if not todo:
         print(f"{root}: every session already has face streams")
@@ -102,7 +127,7 @@ def render_corpus_faces(root, *, size: int = 64, force: bool = False) -> int:
 
 
 def _faces(args: argparse.Namespace) -> int:
-    render_corpus_faces(args.dir, size=args.size, force=args.force)
+    render_corpus_faces(args.dir, size=args.size, force=args.force, split=args.split)
     return 0
 
 

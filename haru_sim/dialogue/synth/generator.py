@@ -180,9 +180,11 @@ def _write_one(args) -> tuple[str, float]:
 
 def synthesize_corpus(out_dir: str | Path, minutes: float, seed: int = 0,
                       config: SynthConfig | None = None, workers: int | None = None,
-                      progress: bool = True):
+                      progress: bool = True,
+                      fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)):
     """Write about ``minutes`` of dialogue as sessions of ``config.dialogue_minutes`` each under
-    ``out_dir`` plus a manifest with train/validation/test splits; returns the Corpus.
+    ``out_dir`` plus a manifest with train/validation/test splits (``fractions`` of the
+    sessions; ``(0, 0.5, 0.5)`` makes an evaluation-only corpus); returns the Corpus.
     Session ``i`` uses seed ``[seed, i]`` folded to an int, so sessions are independent."""
     from tqdm import tqdm
 
@@ -205,4 +207,4 @@ def synthesize_corpus(out_dir: str | Path, minutes: float, seed: int = 0,
         for sid, _ in tqdm(pool.imap(_write_one, jobs), total=n, desc="synth", unit="session",
                            disable=not progress):
             ids.append(sid)
-    return Corpus.create(out, ids, seed=seed, source="haru_sim synthetic")
+    return Corpus.create(out, ids, seed=seed, fractions=fractions, source="haru_sim synthetic")

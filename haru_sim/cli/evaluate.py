@@ -1,0 +1,129 @@
+"""``haru-sim evaluate`` and ``haru-sim sweep``: compare agents with the reactive baseline.
+
+* ``evaluate --agents reactive,mmvap,oracle --preset default --corpus DIR [--split test]
+  [--seeds 0,1,2] [--out DIR] [--workers N] [--set key=value ...]``: every agent on every
+  dialogue of the split with every seed; the table (per agent every metric with a 95 %
+  bootstrap interval and the paired difference from reactive) is printed and written as
+  Markdown, CSV and JSON under ``--out``. Results are written per episode as they finish;
+  rerunning with the same ``--out`` skips finished episodes.
+* ``sweep --preset P --corpus DIR --out DIR``: the threshold trade-off curve and the
+  perception-latency curves (PNG and CSV).
+
+``--set key=value`` overrides an environment parameter (values parsed as YAML: ``0.2``,
+``null``, ``true``); ``--corpus swb:val`` runs the Switchboard real-timing track.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from haru_sim.errors import ConfigError
+
+
+def parse_sets(items: list[str] | None) -> dict[str, Any]:
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--set {item!r}: value is not valid YAML ({exc})") from exc
+    return out
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError as exc:
+        raise ConfigError(f"--seeds expects comma-separated integers, got {text!r}") from exc
+
+
+def _floats(text: str | None) -> list[float] | None:
+    if text is None:
+        return None
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError as exc:
+        raise ConfigError(f"expected comma-separated numbers, got {text!r}") from exc
+
+
+def _common(p: argparse.ArgumentParser, out_default: str) -> None:
+    p.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
+    p.add_argument("--corpus", default=None,
+                   help="corpus folder, or swb:val / swb:train (default: the preset's)")
+    p.add_argument("--split", default="test", help="train, validation or test (default test)")
+    p.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (spawn; default 1)")
+    p.add_argument("--max-dialogues", type=int, default=None, help="only the first N dialogues")
+    p.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
+                   help="environment parameter override (repeatable)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def register(subparsers) -> None:
+    e = subparsers.add_parser("evaluate", help="score agents against the reactive baseline")
+    e.add_argument("--agents", default="reactive,mmvap,oracle",
+                   help="comma-separated agent presets (agents/<name>.yaml) or YAML paths")
+    e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
+    e.add_argument("--baseline", default="reactive", help="agent the differences are paired against")
+    _common(e, "out/evaluate")
+    e.set_defaults(func=_evaluate)
+
+    s = subparsers.add_parser("sweep", help="threshold trade-off and perception-latency curves")
+    s.add_argument("--seeds", default="0", help="comma-separated seeds (default 0)")
+    s.add_argument("--reactive", default="reactive", help="reactive baseline agent")
+    s.add_argument("--mediator", default="mmvap", help="predictive agent")
+    s.add_argument("--reactive-thresholds", default=None,
+                   help="silence_threshold_s values (default 0.5,1,1.5,2,2.5,3,4)")
+    s.add_argument("--mediator-param", default="silence_s", choices=("silence_s", "quiet_max_p_now"),
+                   help="which mediator threshold the trade-off sweeps (default silence_s)")
+    s.add_argument("--mediator-thresholds", default=None,
+                   help="its values (default silence_s 0.25,...,3; quiet_max_p_now 0.55,...,1)")
+    s.add_argument("--latencies", default=None, help="perception latencies in s (default 0..1)")
+    _common(s, "out/sweep")
+    s.set_defaults(func=_sweep)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from haru_sim.evaluation.evaluate import evaluate
+
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    result = evaluate(agents, preset=args.preset, corpus=args.corpus, split=args.split,
+                      seeds=_ints(args.seeds), out_dir=args.out, workers=args.workers,
+                      overrides=parse_sets(args.sets), max_dialogues=args.max_dialogues,
+                      baseline=args.baseline, progress=not args.no_progress)
+    print(result.markdown())
+    print("wrote " + ", ".join(str(p) for p in result.paths.values()))
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from haru_sim.evaluation import sweep as sw
+
+    result = sw.sweep(
+        preset=args.preset, corpus=args.corpus, split=args.split, seeds=_ints(args.seeds),
+        out_dir=args.out, workers=args.workers, overrides=parse_sets(args.sets),
+        reactive=args.reactive, mediator=args.mediator,
+        reactive_thresholds=_floats(args.reactive_thresholds) or sw.REACTIVE_THRESHOLDS,
+        mediator_thresholds=_floats(args.mediator_thresholds), mediator_param=args.mediator_param,
+        latencies=_floats(args.latencies) if args.latencies is not None else sw.LATENCIES,
+        max_dialogues=args.max_dialogues, progress=not args.no_progress)
+    for row in result.tradeoff:
+        print(f"{row['agent']:>10} {row['param']}={row['threshold']:<5g} "
+              f"latency={_f(row['intervention_latency_s'])} inappropriate={_f(row['inappropriate_rate'])} "
+              f"recall={_f(row['mediation_recall'])} (n_iv={row['interventions']})")
+    for row in result.latency:
+        print(f"{row['agent']:>10} latency={row['perception_latency_s']:<5g} "
+              f"gaze_correctness={_f(row['gaze_correctness'])} "
+              f"shift_latency={_f(row['shift_latency_median_s'])}")
+    print("wrote " + ", ".join(str(p) for p in result.paths.values()))
+    return 0
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"

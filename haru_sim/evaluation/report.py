@@ -1,0 +1,204 @@
+"""Tables of an evaluation: per agent every metric with its 95 % interval and the paired
+difference from the baseline (the reactive silence baseline by default).
+
+Input: episode records (``runner.run_episode`` output: ``agent``, ``dialogue_id``, ``seed``,
+``scores``). Per-dialogue values first (seeds averaged; ratio metrics pooled), then the
+bootstrap over dialogues (:mod:`haru_sim.evaluation.bootstrap`).
+
+Metrics are :data:`METRICS`; the ratio ones (``inappropriate_rate``, ``mediation_recall``,
+``shift_within_quick``) are pooled over episodes as ``sum(numerator) / sum(denominator)``;
+the rest are means of per-dialogue means.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from haru_sim.evaluation.bootstrap import (
+    DEFAULT_BOOT,
+    Estimate,
+    bootstrap_mean,
+    bootstrap_ratio,
+    paired_difference,
+    paired_ratio_difference,
+)
+
+#: Every metric of EpisodeScores that goes in the tables, in table order.
+METRICS: tuple[str, ...] = (
+    "gaze_correctness", "shift_latency_median_s", "shift_within_quick", "false_gaze_shifts_per_min",
+    "interventions", "inappropriate", "inappropriate_rate", "collisions", "appropriate",
+    "opportunities", "missed_opportunities", "mediation_recall", "intervention_latency_median_s",
+    "head_travel_per_min", "shifts", "duration_s",
+)
+
+
+def _ratio_parts(metric: str, s: dict[str, Any]) -> tuple[float, float] | None:
+    """(numerator, denominator) of a pooled metric in one episode's scores, else None."""
+    if metric == "inappropriate_rate":
+        return float(s["inappropriate"]), float(s["interventions"])
+    if metric == "mediation_recall":
+        return float(s["opportunities"] - s["missed_opportunities"]), float(s["opportunities"])
+    if metric == "shift_within_quick":
+        q = s.get("shift_within_quick")
+        return (0.0 if q is None else float(q) * s["shifts"]), float(s["shifts"])
+    return None
+
+
+RATIO_METRICS = ("inappropriate_rate", "mediation_recall", "shift_within_quick")
+
+
+@dataclass
+class MetricRow:
+    agent: str
+    metric: str
+    n: int
+    mean: float | None
+    low: float | None
+    high: float | None
+    diff: float | None = None
+    diff_low: float | None = None
+    diff_high: float | None = None
+    n_paired: int = 0
+
+
+def per_dialogue(records: Iterable[dict], agent: str, metric: str) -> dict[str, Any]:
+    """dialogue id -> value (seeds averaged) or (num, den) (seeds summed) for ratio metrics."""
+    by_dlg: dict[str, list] = defaultdict(list)
+    for r in records:
+        if r["agent"] == agent:
+            by_dlg[r["dialogue_id"]].append(r["scores"])
+    out: dict[str, Any] = {}
+    for d, scores in by_dlg.items():
+        if metric in RATIO_METRICS:
+            parts = np.array([_ratio_parts(metric, s) for s in scores], dtype=np.float64)
+            out[d] = (float(parts[:, 0].sum()), float(parts[:, 1].sum()))
+        else:
+            vals = [s.get(metric) for s in scores if s.get(metric) is not None]
+            out[d] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def summarize(records: Sequence[dict], agents: Sequence[str] | None = None,
+              baseline: str = "reactive", metrics: Sequence[str] = METRICS,
+              n_boot: int = DEFAULT_BOOT, seed: int = 0) -> list[MetricRow]:
+    agents = list(agents) if agents is not None else sorted({r["agent"] for r in records})
+    rows = []
+    for agent in agents:
+        for metric in metrics:
+            vals = per_dialogue(records, agent, metric)
+            ratio = metric in RATIO_METRICS
+            if ratio:
+                pairs = list(vals.values())
+                est = bootstrap_ratio([p[0] for p in pairs], [p[1] for p in pairs],
+                                      n_boot=n_boot, seed=seed)
+            else:
+                est = bootstrap_mean(list(vals.values()), n_boot=n_boot, seed=seed)
+            row = MetricRow(agent, metric, est.n, est.value, est.low, est.high)
+            if agent != baseline and any(r["agent"] == baseline for r in records):
+                base = per_dialogue(records, baseline, metric)
+                diff: Estimate = (paired_ratio_difference(vals, base, n_boot=n_boot, seed=seed)
+                                  if ratio else paired_difference(vals, base, n_boot=n_boot, seed=seed))
+                row.diff, row.diff_low, row.diff_high, row.n_paired = (diff.value, diff.low,
+                                                                       diff.high, diff.n)
+            rows.append(row)
+    return rows
+
+
+def _fmt(v: float | None, digits: int = 3) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def _ci(value: float | None, low: float | None, high: float | None, signed: bool = False) -> str:
+    if value is None:
+        return "-"
+    v = f"{value:+.3f}" if signed else f"{value:.3f}"
+    if low is None or high is None:
+        return v
+    return f"{v} [{low:.3f}, {high:.3f}]"
+
+
+def to_markdown(rows: Sequence[MetricRow], baseline: str = "reactive", title: str | None = None) -> str:
+    """One table: a row per metric, per agent "mean [95 % CI]" and, for agents other than the
+    baseline, "difference vs baseline [95 % CI]"."""
+    agents = list(dict.fromkeys(r.agent for r in rows))
+    metrics = list(dict.fromkeys(r.metric for r in rows))
+    cell = {(r.agent, r.metric): r for r in rows}
+    has_base = baseline in agents
+    header = ["metric"]
+    for a in agents:
+        header.append(a)
+        if has_base and a != baseline:
+            header.append(f"{a} - {baseline}")
+    lines = []
+    if title:
+        lines += [f"## {title}", ""]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for m in metrics:
+        cells = [m]
+        for a in agents:
+            r = cell.get((a, m))
+            cells.append("-" if r is None else _ci(r.mean, r.low, r.high))
+            if has_base and a != baseline:
+                cells.append("-" if r is None else _ci(r.diff, r.diff_low, r.diff_high, signed=True))
+        lines.append("| " + " | ".join(cells) + " |")
+    n = max((r.n for r in rows if r.metric == metrics[0]), default=0) if metrics else 0
+    lines += ["", f"Means over dialogues (n = {n}) with 95 % percentile bootstrap intervals; "
+              f"differences are paired per dialogue against {baseline}. Ratios "
+              f"({', '.join(RATIO_METRICS)}) are pooled over episodes."]
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(rows: Sequence[MetricRow], path: str | Path) -> Path:
+    p = Path(path)
+    names = list(MetricRow.__dataclass_fields__)
+    with p.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=names)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in asdict(r).items()})
+    return p
+
+
+def write_json(rows: Sequence[MetricRow], path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    p = Path(path)
+    p.write_text(json.dumps({"meta": meta or {}, "rows": [asdict(r) for r in rows]}, indent=1,
+                            default=str))
+    return p
+
+
+def write_markdown(rows: Sequence[MetricRow], path: str | Path, baseline: str = "reactive",
+                   title: str | None = None) -> Path:
+    p = Path(path)
+    p.write_text(to_markdown(rows, baseline, title))
+    return p
+
+
+def title_of(meta: dict[str, Any]) -> str:
+    """A one-line heading from an evaluation's meta (preset, corpus, split, seeds, overrides)."""
+    corpus = meta.get("corpus") or "the preset's corpus"
+    parts = [f"preset {meta.get('preset', '?')}", f"{corpus} ({meta.get('split', '?')} split)"]
+    if meta.get("dialogues") is not None:
+        parts.append(f"{meta['dialogues']} dialogues")
+    if meta.get("seeds"):
+        parts.append("seeds " + ",".join(str(s) for s in meta["seeds"]))
+    if meta.get("overrides"):
+        parts.append(", ".join(f"{k}={v}" for k, v in meta["overrides"].items()))
+    return "; ".join(parts)
+
+
+def write_tables(rows: Sequence[MetricRow], out_dir: str | Path, baseline: str = "reactive",
+                 meta: dict[str, Any] | None = None, stem: str = "summary") -> dict[str, Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    title = title_of(meta) if meta else None
+    return {"markdown": write_markdown(rows, out / f"{stem}.md", baseline, title),
+            "csv": write_csv(rows, out / f"{stem}.csv"),
+            "json": write_json(rows, out / f"{stem}.json", meta)}

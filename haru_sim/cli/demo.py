@@ -1,8 +1,16 @@
 """``haru-sim demo``: the main job on the shipped defaults.
 
-For now: the robot's gaze sweep A -> B -> A, written as a video, with the measured gaze-shift
-times printed. (The mediation comparison against the reactive baseline replaces it once the
-environment lands.)
+Does predictive floor estimation give the robot better gaze and fewer inappropriate
+interventions than waiting for silence? The demo answers it on held-out synthetic
+conversations, each step skipped when its output is already there (so a rerun is quick and a
+killed run resumes):
+
+1. synthesise the evaluation corpus (``corpus synth``, seed 1, 42 minutes, split half
+   validation / half test; the shipped model was trained on seed 0, so nothing here was seen);
+2. render the test sessions' face crops (``corpus faces --split test``);
+3. run the shipped audio+face MM-VAP over them (``vap annotate``);
+4. score the reactive silence baseline, the MM-VAP mediator and the oracle on the test split,
+   three seeds each (``evaluate``), and print the table with paired differences.
 """
 
 from __future__ import annotations
@@ -10,16 +18,47 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from haru_sim.cli.robot import add_sweep_arguments, run_sweep
+from haru_sim.paths import ASSETS_DIR, REPO_ROOT
+
+DEFAULT_MODEL = ASSETS_DIR / "mmvap" / "synth_audio_face" / "model.pt"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the main job on the shipped defaults")
-    add_sweep_arguments(p)
-    p.set_defaults(func=_demo, out=Path("out/demo/gaze_sweep.mp4"))
+    p = sub.add_parser("demo", help="run the main job on the shipped defaults: predictive "
+                                    "mediation vs. the reactive silence baseline")
+    p.add_argument("--corpus", type=Path, default=REPO_ROOT / "corpora" / "synth_eval",
+                   help="evaluation corpus folder (made if missing)")
+    p.add_argument("--minutes", type=float, default=42.0, help="minutes of dialogue to make")
+    p.add_argument("--corpus-seed", type=int, default=1, help="seed of the evaluation corpus")
+    p.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="MM-VAP model file")
+    p.add_argument("--agents", default="reactive,mmvap,oracle")
+    p.add_argument("--seeds", default="0,1,2")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo")
+    p.set_defaults(func=_demo)
 
 
 def _demo(args: argparse.Namespace) -> int:
-    print("haru-sim demo: the robot looks at A, then B, then A; gaze-shift times measured:")
-    run_sweep(args)
+    from haru_sim.cli import main
+
+    corpus, annotations = args.corpus, args.corpus / "annotations"
+    steps = []
+    if not (corpus / "manifest.json").exists():
+        steps.append(["corpus", "synth", "--out", str(corpus), "--minutes", str(args.minutes),
+                      "--seed", str(args.corpus_seed), "--splits", "0,0.5,0.5"])
+    steps += [
+        ["corpus", "faces", str(corpus), "--split", "test"],
+        ["vap", "annotate", "--corpus", str(corpus), "--model", str(args.model),
+         "--out", str(annotations), "--split", "test"],
+        ["evaluate", "--agents", args.agents, "--preset", "default", "--corpus", str(corpus),
+         "--split", "test", "--seeds", args.seeds, "--workers", str(args.workers),
+         "--set", f"annotations={annotations}", "--out", str(args.out)],
+    ]
+    print("haru-sim demo: predictive mediation (MM-VAP) vs. the reactive silence baseline, "
+          f"on the held-out synthetic corpus {corpus}")
+    for i, step in enumerate(steps, 1):
+        print(f"\n[{i}/{len(steps)}] haru-sim {' '.join(step)}", flush=True)
+        code = main(step)
+        if code:
+            return code
     return 0

@@ -8,7 +8,7 @@ STAMP := $(VENV)/.haru-sim-installed
 TORCH_CPU ?= torch==2.13.0
 export MUJOCO_GL ?= egl
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench data clean
 
 setup: $(STAMP)
 
@@ -33,3 +33,15 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
+
+# The corpora the presets name (deterministic by seed; about 15 minutes on 2 cores with faces):
+# corpora/synth60 (default preset; the shipped models' training corpus) and corpora/synth_dominant,
+# each with the shipped audio+face model's outputs in <corpus>/annotations.
+MODEL := assets/mmvap/synth_audio_face/model.pt
+data: $(STAMP)
+	test -f corpora/synth60/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth60 --minutes 60 --seed 0 --faces
+	$(VENV)/bin/haru-sim corpus faces corpora/synth60
+	$(VENV)/bin/haru-sim vap annotate --corpus corpora/synth60 --model $(MODEL) --out corpora/synth60/annotations
+	test -f corpora/synth_dominant/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth_dominant --minutes 30 --seed 2 --dominance 0.8 --faces
+	$(VENV)/bin/haru-sim corpus faces corpora/synth_dominant
+	$(VENV)/bin/haru-sim vap annotate --corpus corpora/synth_dominant --model $(MODEL) --out corpora/synth_dominant/annotations

@@ -351,6 +351,12 @@ class HaruMediationEnv(gym.Env, EzPickle):
         return self._dialogues[dialogue_id]
 
     # -- episode ---------------------------------------------------------------------------------
+    @property
+    def episode(self) -> Episode | None:
+        """The part of a dialogue the current episode replays (``dialogue``, ``start_s``,
+        ``duration_s``), or None before the first reset. For videos and analyses."""
+        return self._episode
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         cfg, rng, opts = self.config, self.np_random, options or {}

@@ -1,0 +1,316 @@
+"""Render an episode of an agent on a dialogue as a video, with the dialogue's sound.
+
+Every frame is a panel per agent: the scene camera with the robot's eye camera inset at the
+top centre (:func:`haru_sim.robot.composite.scene_with_eye_inset`) and the timeline strip
+underneath (:mod:`haru_sim.video.timeline`). With several agents (``--compare``), their panels
+stand side by side, each from its own environment on the same dialogue window and seed.
+
+Clocks: the environment steps at its control rate (20 Hz by default) and the video runs at its
+own (25 fps). The frame at video time ``t`` shows the environment as it is after the latest
+control step that has ended by ``t``, i.e. after ``floor(t * control_hz)`` steps; a step's
+physics is never split. ``seconds * fps`` frames are written (the window length; the last
+frame is at ``(frames - 1) / fps``), and the episode is then stepped to its end for the scores.
+
+Memory: frames go to the encoder as they are drawn; only the per-step timeline record
+(a few numbers per control step) and the audio chunk being copied are held. The episode's
+audio window is copied to a temporary WAV in 10 s chunks and muxed in when the video closes
+(speaker A on the left channel, B on the right).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from haru_sim.errors import ConfigError
+from haru_sim.evaluation.runner import EpisodeSpec, make_env, policy_seed
+from haru_sim.mediation.scoring import Intervention, score_episode
+from haru_sim.policies.base import Policy, load_agent
+from haru_sim.robot.composite import scene_with_eye_inset
+from haru_sim.video.encoder import VideoWriter, write_wav
+from haru_sim.video.timeline import EpisodeRecord, StripRenderer
+
+_AUDIO_CHUNK_S = 10.0
+_INSET_FRACTION = 0.2  # smaller than the default 0.25: the strip leaves a wide, low scene
+
+
+def strip_height(height: int) -> int:
+    """Pixels of the timeline strip in a panel ``height`` tall (even, at least 72)."""
+    return max(72, int(height * 0.3)) // 2 * 2
+
+
+def eye_inset_box(width: int, height: int) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)`` of the eye camera inset inside a panel (the layout of
+    ``scene_with_eye_inset``, which draws it, at this module's ``inset_fraction``)."""
+    iw = max(8, int(width * _INSET_FRACTION)) // 2 * 2
+    ih = max(6, iw * 3 // 4) // 2 * 2
+    x0 = (width - iw) // 2
+    return x0, 2, x0 + iw, 2 + ih
+
+
+@dataclass
+class VideoResult:
+    """What :func:`render_video` wrote: the file, its frames, and each agent's scores."""
+
+    path: Path
+    frames: int
+    fps: float
+    size: tuple[int, int]
+    duration_s: float
+    has_audio: bool
+    records: list[EpisodeRecord] = field(repr=False, default_factory=list)
+    scores: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+class AgentEpisode:
+    """One agent stepping through one dialogue window, recording an :class:`EpisodeRecord`.
+
+    ``agent`` is an agent preset name or path (``agents/<name>.yaml``), or a ready
+    :class:`~haru_sim.policies.base.Policy` (run with the environment as ``spec`` gives it).
+    The environment is built the way the evaluation builds it
+    (:func:`haru_sim.evaluation.runner.make_env`: preset <- overrides <- the agent's ``env:``).
+    """
+
+    def __init__(self, spec: EpisodeSpec, *, start_s: float | None = None,
+                 agent: Policy | None = None):
+        if agent is None:
+            preset = load_agent(spec.agent).with_params(**spec.agent_params)
+            self.policy, agent_env, self.name = preset.build(), preset.env, preset.name
+        else:
+            self.policy, agent_env, self.name = agent, {}, getattr(agent, "name", "policy")
+        self.spec = spec
+        self.env = make_env(spec, agent_env)
+        self._renderer = None
+        options = {} if start_s is None else {"start_s": float(start_s)}
+        self.obs, info = self.env.reset(seed=spec.seed, options=options)
+        self.policy.reset(policy_seed(spec))
+        self.info = info
+        self.start_s = float(info["start_s"])
+        cfg = self.env.config
+        # The window's voice activity at the control rate, as the env derives it at reset.
+        d = self.dialogue
+        length = d.duration if cfg.episode_seconds is None else min(cfg.episode_seconds,
+                                                                     d.duration)
+        n = int(math.floor(length / cfg.dt + 1e-9))
+        va = d.window(self.start_s, self.start_s + n * cfg.dt).va_frames(cfg.control_hz)[:n]
+        full = np.zeros((n, 2), np.float32)
+        full[: len(va)] = va
+        self.record = EpisodeRecord(full, cfg.control_hz, start_s=self.start_s,
+                                    scoring=self.env.scoring_config,
+                                    label=f"{self.name} on {spec.dialogue_id}")
+        self.final_info: dict[str, Any] | None = None
+
+    @property
+    def dialogue(self):
+        return self.env.episode.dialogue
+
+    @property
+    def rate(self) -> float:
+        return self.record.rate
+
+    @property
+    def steps(self) -> int:
+        return self.record.steps
+
+    @property
+    def done(self) -> bool:
+        return self.final_info is not None
+
+    def step(self) -> None:
+        """One control step: the policy acts on the current observation, the env advances."""
+        k = self.steps
+        vap = np.asarray(self.obs["vap"], np.float32)
+        action = np.asarray(self.policy.act(self.obs, self.info)).reshape(-1)
+        self.obs, _, terminated, truncated, self.info = self.env.step(action)
+        iv = None
+        if int(action[1]) > 0 and not self.info.get("intervention_ignored", False):
+            iv = Intervention(start=k / self.rate, addressee=int(action[1]) - 1)
+        self.record.record(k, vap, int(self.info["looked_at"]), iv)
+        if terminated or truncated:
+            self.final_info = self.info
+
+    def advance_to(self, t: float) -> None:
+        """Step until the latest control step that has ended by episode time ``t``."""
+        target = min(self.record.n, int(np.floor(t * self.rate + 1e-9)))
+        while self.steps < target and not self.done:
+            self.step()
+
+    def finish(self) -> dict[str, Any]:
+        """Step to the end of the window; the episode's scores."""
+        while not self.done:
+            self.step()
+        scores = self.final_info.get("episode_scores")
+        return scores if scores is not None else score_episode(
+            self.record.timeline(), self.env.scoring_config).as_dict()
+
+    def panel(self, width: int, height: int, strip: StripRenderer, t: float) -> np.ndarray:
+        """The scene with the eye inset and a caption, and the strip under it."""
+        if self._renderer is None:
+            from haru_sim.robot.render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.env.physics.scene)
+        scene_h = height - strip.height
+        looked = self.record.gaze[self.steps - 1] if self.steps else -1
+        who = {0: "A", 1: "B"}.get(int(looked), "nobody")
+        label = f"{self.name}  {self.start_s + t:6.1f} s  gaze: {who}"
+        speaking = [iv for iv in self.record.interventions
+                    if iv.start <= t < iv.start + self.record.scoring.intervention_s]
+        if speaking:
+            label += f"  speaking to {'AB'[speaking[-1].addressee]}"
+        frame = np.empty((height, width, 3), np.uint8)
+        frame[:scene_h] = scene_with_eye_inset(self._renderer, width=width, height=scene_h,
+                                               inset_fraction=_INSET_FRACTION, label=label)
+        strip.draw(frame[scene_h:], self.record, t)
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.env.close()
+
+
+def _save_png(frame: np.ndarray, path: str | Path) -> None:
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), frame[:, :, ::-1]):  # RGB -> OpenCV's BGR
+        raise ConfigError(f"{path}: could not write the PNG")
+
+
+def _window_overrides(overrides: dict[str, Any] | None, seconds: float | None) -> dict[str, Any]:
+    """The env overrides with the window length: None keeps the preset's ``episode_seconds``,
+    0 or less means the whole dialogue."""
+    out = dict(overrides or {})
+    if seconds is not None:
+        out["episode_seconds"] = None if seconds <= 0 else float(seconds)
+    return out
+
+
+def _write_audio_window(episode: AgentEpisode, path: Path, seconds: float) -> bool:
+    """Copy the episode's audio window to a WAV in chunks; False when the dialogue has none."""
+    audio = getattr(episode.dialogue, "audio", None)
+    if audio is None:
+        return False
+    start = episode.start_s
+
+    def chunks():
+        t = 0.0
+        while t < seconds - 1e-9:
+            end = min(seconds, t + _AUDIO_CHUNK_S)
+            yield audio.read(start + t, start + end)
+            t = end
+
+    write_wav(path, chunks(), int(getattr(audio, "sample_rate", 16000)))
+    return True
+
+
+def render_video(
+    agents: Sequence[str | Policy],
+    dialogue_id: str,
+    out: str | Path,
+    *,
+    preset: str = "default",
+    corpus: str | None = None,
+    split: str = "test",
+    seconds: float | None = 30.0,
+    start_s: float | None = 0.0,
+    seed: int = 0,
+    width: int = 640,
+    height: int = 360,
+    fps: float = 25.0,
+    overrides: dict[str, Any] | None = None,
+    audio: bool = True,
+    window_s: float = 16.0,
+    progress: bool = True,
+    still: tuple[float, str | Path] | None = None,
+    on_frame: Callable[[int], None] | None = None,
+) -> VideoResult:
+    """Render ``agents`` (one, or several side by side) on ``dialogue_id`` to ``out``.
+
+    ``width`` x ``height`` is one agent's panel; the video is ``len(agents) * width`` wide.
+    ``seconds`` is the window length (None: the preset's ``episode_seconds``; 0: the whole
+    dialogue), ``start_s`` its start in the recording (None: drawn by the env from the seed).
+    ``still=(t, png)`` also saves the frame at episode time ``t`` as a lossless PNG. ``.mp4`` gives H.264 with
+    AAC audio, ``.webm`` VP9 with Opus.
+    """
+    if not agents:
+        raise ConfigError("render_video needs at least one agent")
+    if width % 2 or height % 2:
+        raise ConfigError(f"panel size must be even, got {width}x{height}")
+    if height - strip_height(height) < 48:
+        raise ConfigError(f"height {height} leaves no room for the scene above the timeline; "
+                          "use at least 128")
+    env_over = _window_overrides(overrides, seconds)
+    episodes: list[AgentEpisode] = []
+    try:
+        for a in agents:
+            name = a if isinstance(a, str) else getattr(a, "name", "policy")
+            spec = EpisodeSpec(agent=name, dialogue_id=dialogue_id, seed=seed, preset=preset,
+                               corpus=corpus, split=split, env_overrides=env_over)
+            episodes.append(AgentEpisode(spec, start_s=start_s,
+                                         agent=None if isinstance(a, str) else a))
+        first = episodes[0]
+        length = first.record.duration
+        n_frames = int(np.floor(length * fps + 1e-9))
+        strip = StripRenderer(width, strip_height(height), window_s=window_s)
+        size = (width * len(episodes), height)
+        still_frame = -1 if still is None else min(n_frames - 1, int(round(still[0] * fps)))
+        with tempfile.TemporaryDirectory(prefix="haru_video_") as tmp:
+            wav = Path(tmp) / "audio.wav"
+            has_audio = audio and _write_audio_window(first, wav, length)
+            frames = range(n_frames)
+            if progress:
+                from tqdm import tqdm
+
+                frames = tqdm(frames, desc=f"video {Path(out).name}", unit="frame")
+            with VideoWriter(out, fps=fps, size=size, audio=wav if has_audio else None) as w:
+                for j in frames:
+                    t = j / fps
+                    panels = []
+                    for ep in episodes:
+                        ep.advance_to(t)
+                        panels.append(ep.panel(width, height, strip, t))
+                    frame = panels[0] if len(panels) == 1 else np.concatenate(panels, axis=1)
+                    w.write(frame)
+                    if still is not None and j == still_frame:
+                        _save_png(frame, still[1])
+                    if on_frame is not None:
+                        on_frame(j)
+            written = w.frames
+        scores = {}
+        for ep in episodes:
+            key = ep.name if ep.name not in scores else f"{ep.name}#{len(scores)}"
+            scores[key] = ep.finish()
+        return VideoResult(path=Path(out), frames=written, fps=fps, size=size,
+                           duration_s=written / fps, has_audio=has_audio,
+                           records=[ep.record for ep in episodes], scores=scores)
+    finally:
+        for ep in episodes:
+            ep.close()
+
+
+def run_record(agent: str | Policy, dialogue_id: str, *, preset: str = "default",
+               corpus: str | None = None, split: str = "test", seconds: float | None = None,
+               start_s: float | None = 0.0, seed: int = 0,
+               overrides: dict[str, Any] | None = None) -> tuple[EpisodeRecord, dict[str, Any]]:
+    """Run one episode without rendering; its record (for
+    :func:`haru_sim.video.timeline.plot_timeline`) and scores. ``seconds`` as in
+    :func:`render_video`."""
+    name = agent if isinstance(agent, str) else getattr(agent, "name", "policy")
+    spec = EpisodeSpec(agent=name, dialogue_id=dialogue_id, seed=seed, preset=preset,
+                       corpus=corpus, split=split,
+                       env_overrides=_window_overrides(overrides, seconds))
+    ep = AgentEpisode(spec, start_s=start_s, agent=None if isinstance(agent, str) else agent)
+    try:
+        scores = ep.finish()
+        return ep.record, scores
+    finally:
+        ep.close()

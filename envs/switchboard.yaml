@@ -5,4 +5,4 @@ corpus: "swb:val"
 swb_limit: 200
 episode_seconds: 120.0
 perception: va_only
-model: null
+model: assets/mmvap/swb_va/model.pt

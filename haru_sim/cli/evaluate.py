@@ -59,6 +59,8 @@ def _common(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument("--split", default="test", help="train, validation or test (default test)")
     p.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
     p.add_argument("--workers", type=int, default=1, help="worker processes (spawn; default 1)")
+    p.add_argument("--engine", default="local", choices=("local", "ray"),
+                   help="local process pool (default) or Ray tasks (pip install 'haru-sim[ray]')")
     p.add_argument("--max-dialogues", type=int, default=None, help="only the first N dialogues")
     p.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
                    help="environment parameter override (repeatable)")
@@ -96,7 +98,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     result = evaluate(agents, preset=args.preset, corpus=args.corpus, split=args.split,
                       seeds=_ints(args.seeds), out_dir=args.out, workers=args.workers,
                       overrides=parse_sets(args.sets), max_dialogues=args.max_dialogues,
-                      baseline=args.baseline, progress=not args.no_progress)
+                      baseline=args.baseline, progress=not args.no_progress,
+                      engine=args.engine)
     print(result.markdown())
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0
@@ -112,7 +115,7 @@ def _sweep(args: argparse.Namespace) -> int:
         reactive_thresholds=_floats(args.reactive_thresholds) or sw.REACTIVE_THRESHOLDS,
         mediator_thresholds=_floats(args.mediator_thresholds), mediator_param=args.mediator_param,
         latencies=_floats(args.latencies) if args.latencies is not None else sw.LATENCIES,
-        max_dialogues=args.max_dialogues, progress=not args.no_progress)
+        max_dialogues=args.max_dialogues, progress=not args.no_progress, engine=args.engine)
     for row in result.tradeoff:
         print(f"{row['agent']:>10} {row['param']}={row['threshold']:<5g} "
               f"latency={_f(row['intervention_latency_s'])} inappropriate={_f(row['inappropriate_rate'])} "

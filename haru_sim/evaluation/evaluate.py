@@ -16,7 +16,6 @@ Then the tables of :mod:`haru_sim.evaluation.report` are written beside the resu
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from haru_sim.errors import ConfigError
+from haru_sim.evaluation.engine import Engine, get_engine
 from haru_sim.evaluation.report import MetricRow, summarize, title_of, to_markdown, write_tables
 from haru_sim.evaluation.runner import EpisodeSpec, dialogue_ids, run_episode
 from haru_sim.policies.base import load_agent
@@ -63,7 +63,7 @@ def _cut_partial_line(path: Path) -> None:
 
 def run_specs(specs: Sequence[EpisodeSpec], results_path: str | Path, *, workers: int = 1,
               progress: bool = True, episode_fn: EpisodeFn = run_episode,
-              desc: str = "episodes") -> list[dict]:
+              desc: str = "episodes", engine: str | Engine | None = None) -> list[dict]:
     """Run the specs not yet in ``results_path``; return the records of all specs, in order.
 
     ``episode_fn`` must be a module-level function when ``workers > 1`` (it is pickled)."""
@@ -86,14 +86,8 @@ def run_specs(specs: Sequence[EpisodeSpec], results_path: str | Path, *, workers
             done[rec["key"]] = rec
             bar.update(1)
 
-        if workers <= 1 or len(todo) <= 1:
-            for s in todo:
-                record(episode_fn(s))
-        else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(min(workers, len(todo))) as pool:
-                for rec in pool.imap_unordered(episode_fn, todo):
-                    record(rec)
+        for rec in get_engine(engine).imap_unordered(episode_fn, todo, workers):
+            record(rec)
     bar.close()
     return [done[k] for k in keys]
 
@@ -127,7 +121,7 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
              overrides: dict[str, Any] | None = None, max_dialogues: int | None = None,
              baseline: str = "reactive", progress: bool = True, n_boot: int = 2000,
              episode_fn: EpisodeFn = run_episode, dialogues: Sequence[str] | None = None,
-             ) -> EvaluationResult:
+             engine: str | Engine | None = None) -> EvaluationResult:
     """Run every agent on every dialogue of ``split`` with every seed; write the results and
     the tables under ``out_dir``. ``overrides`` are environment parameters (``--set``)."""
     if not agents:
@@ -146,7 +140,7 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     specs = build_specs(agents, dialogues, seeds, preset=preset, corpus=corpus, split=split,
                         overrides=overrides)
     records = run_specs(specs, out / RESULTS, workers=workers, progress=progress,
-                        episode_fn=episode_fn, desc="evaluate")
+                        episode_fn=episode_fn, desc="evaluate", engine=engine)
     rows = summarize(records, names, baseline=baseline, n_boot=n_boot)
     meta = {"preset": preset, "corpus": corpus, "split": split, "seeds": list(seeds),
             "agents": names, "dialogues": len(dialogues), "overrides": overrides or {},

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from haru_sim.errors import ConfigError
+from haru_sim.evaluation.engine import Engine
 from haru_sim.evaluation.evaluate import EpisodeFn, build_specs, run_specs
 from haru_sim.evaluation.runner import dialogue_ids, run_episode
 from haru_sim.policies.base import load_agent
@@ -101,7 +102,8 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
           mediator_thresholds: Sequence[float] | None = None, mediator_param: str = "silence_s",
           latencies: Sequence[float] = LATENCIES, max_dialogues: int | None = None,
           progress: bool = True, episode_fn: EpisodeFn = run_episode,
-          dialogues: Sequence[str] | None = None) -> SweepResult:
+          dialogues: Sequence[str] | None = None, engine: str | Engine | None = None,
+          ) -> SweepResult:
     overrides = dict(overrides or {})
     if "perception_latency_s" in overrides and latencies:
         raise ConfigError("perception_latency_s is swept; do not --set it")
@@ -131,7 +133,7 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
     specs = [s for g in groups for s in g[4]]
     out = Path(out_dir)
     records = run_specs(specs, out / RESULTS, workers=workers, progress=progress,
-                        episode_fn=episode_fn, desc="sweep")
+                        episode_fn=episode_fn, desc="sweep", engine=engine)
     by_key = {r["key"]: r for r in records}
     tradeoff, latency = [], []
     for curve, agent, param, value, group in groups:

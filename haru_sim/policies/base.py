@@ -127,7 +127,7 @@ def register_policy(name: str, cls: type, config_cls: type) -> None:
 def _ensure_registered() -> None:
     # The policy modules register themselves on import; import them here so the registry
     # is complete however this module was reached.
-    from haru_sim.policies import mediator, oracle, random_policy, reactive  # noqa: F401
+    from haru_sim.policies import mediator, oracle, random_policy, reactive, rl  # noqa: F401
 
 
 def policy_names() -> list[str]:

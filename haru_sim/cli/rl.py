@@ -1,0 +1,166 @@
+"""``haru-sim rl``: train Stable-Baselines3 baselines and score them next to the scripted agents.
+
+* ``rl train --algo ppo --preset default --timesteps N --seed S [--n-envs 2] [--out DIR]
+  [--set key=value ...]``: hyperparameters from ``agents/rl/<algo>.yml``; ``--set`` overrides an
+  environment field (``physics=kinematic``, ``corpus=DIR``) or a hyperparameter
+  (``learning_rate=1e-4``). Rerunning with the same ``--out`` resumes from the newest checkpoint.
+  ``--seeds 0,1,2`` trains one run per seed under ``OUT/seed_<s>`` (``--engine local|ray``).
+* ``rl eval --model PATH --algo ppo [--agents reactive,mmvap] [evaluate's options]``: writes an
+  agent preset for the model under ``--out`` and runs :func:`haru_sim.evaluation.evaluate.evaluate`
+  with it beside the scripted agents, printing the same table. Unless ``--set`` says otherwise,
+  every agent runs in the environment settings the model was trained with (its
+  ``config.json``), and on its corpus. ``--model`` repeated (one per training seed) adds a
+  table of mean +- sd over the models (``OUT/seeds.md``).
+* ``rl plot --run DIR``: the training curve PNG (Monitor returns, validation returns).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from haru_sim.cli.evaluate import _common, _ints, parse_sets
+from haru_sim.errors import ConfigError
+
+# Training-only env settings that the evaluation sets itself (or must not inherit).
+_NOT_FOR_EVAL = ("preset", "corpus", "split", "dialogue_id", "obs_mode", "action_mode")
+
+
+def register(subparsers) -> None:
+    rl = subparsers.add_parser("rl", help="reinforcement-learning baselines (Stable-Baselines3)")
+    sub = rl.add_subparsers(dest="rl_command", required=True, metavar="RL_COMMAND")
+
+    t = sub.add_parser("train", help="train PPO / A2C / DQN (resumes from the last checkpoint)")
+    t.add_argument("--algo", default="ppo", choices=("ppo", "a2c", "dqn"))
+    t.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
+    t.add_argument("--timesteps", type=int, default=None,
+                   help="total env steps (default: n_timesteps of agents/rl/<algo>.yml)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seeds", default=None,
+                   help="comma-separated seeds: one run each under OUT/seed_<s> (overrides --seed)")
+    t.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the YAML's)")
+    t.add_argument("--out", default=None, help="output folder (default runs/rl/<algo>_<preset>)")
+    t.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
+                   help="env field or hyperparameter override (repeatable)")
+    t.add_argument("--hyperparams", default=None, help="zoo YAML (default agents/rl/<algo>.yml)")
+    t.add_argument("--checkpoint-freq", type=int, default=25_000, help="env steps (0: off)")
+    # An evaluation of 4 x 1200-step episodes every 25k steps costs about 20 % extra steps.
+    t.add_argument("--eval-freq", type=int, default=25_000, help="env steps (0: off)")
+    t.add_argument("--eval-episodes", type=int, default=4, help="validation episodes per eval")
+    t.add_argument("--no-resume", action="store_true", help="start over even if OUT has a run")
+    t.add_argument("--engine", default="local", choices=("local", "ray"),
+                   help="where --seeds runs go (ray: pip install 'haru-sim[ray]')")
+    t.add_argument("--workers", type=int, default=1, help="seeds trained at once (default 1)")
+    t.add_argument("--verbose", type=int, default=0)
+    t.set_defaults(func=_train)
+
+    e = sub.add_parser("eval", help="score a trained model next to the scripted agents")
+    e.add_argument("--model", required=True, action="append",
+                   help="a model .zip from rl train; repeat for one model per training seed "
+                        "(then a mean +- sd over them is printed too)")
+    e.add_argument("--algo", default="ppo", choices=("ppo", "a2c", "dqn"))
+    e.add_argument("--name", default=None, help="the learned agent's name (default: the algo)")
+    e.add_argument("--agents", default="reactive,mmvap", help="scripted agents beside it")
+    e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
+    e.add_argument("--baseline", default="reactive")
+    _common(e, "out/rl_eval")
+    e.set_defaults(func=_eval)
+
+    p = sub.add_parser("plot", help="training curve PNG of a run (Monitor files, evaluations)")
+    p.add_argument("--run", required=True, help="an rl train output folder")
+    p.add_argument("--out", default=None, help="PNG path (default RUN/training_curve.png)")
+    p.add_argument("--window", type=int, default=10, help="episodes in the rolling mean")
+    p.set_defaults(func=_plot)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from haru_sim.policies.rl import train_rl, train_seeds
+
+    out = args.out or f"runs/rl/{args.algo}_{args.preset}"
+    kw = {"preset": args.preset, "timesteps": args.timesteps, "n_envs": args.n_envs,
+          "overrides": parse_sets(args.sets), "resume": not args.no_resume,
+          "hyperparams_path": args.hyperparams, "checkpoint_freq": args.checkpoint_freq,
+          "eval_freq": args.eval_freq, "n_eval_episodes": args.eval_episodes,
+          "verbose": args.verbose}
+    if args.seeds:
+        results = train_seeds(args.algo, _ints(args.seeds), out, engine=args.engine,
+                              workers=args.workers, **kw)
+    else:
+        results = [train_rl(args.algo, seed=args.seed, out_dir=out, **kw)]
+    for r in results:
+        start = f" (resumed from {r.resumed_from})" if r.resumed_from else ""
+        print(f"{args.algo} seed {r.config['seed']}: {r.num_timesteps} steps{start} in "
+              f"{r.wall_s:.1f} s -> {r.model_path}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from haru_sim.evaluation.evaluate import evaluate
+    from haru_sim.policies.rl import seed_summary, write_agent_preset
+
+    models = [Path(m) for m in args.model]
+    for m in models:
+        if not m.is_file():
+            raise ConfigError(f"{m}: model not found")
+    overrides, corpus = _train_env(models[0])
+    overrides.update(parse_sets(args.sets))
+    name = args.name or args.algo
+    names = _model_names(name, models)
+    presets = [str(write_agent_preset(m, args.algo, Path(args.out) / "agents" / f"{n}.yaml"))
+               for m, n in zip(models, names, strict=True)]
+    scripted = [a.strip() for a in args.agents.split(",") if a.strip()]
+    result = evaluate(scripted + presets, preset=args.preset, corpus=args.corpus or corpus,
+                      split=args.split, seeds=_ints(args.seeds), out_dir=args.out,
+                      workers=args.workers, overrides=overrides,
+                      max_dialogues=args.max_dialogues, baseline=args.baseline,
+                      progress=not args.no_progress, **_engine_kw(args))
+    print(result.markdown())
+    if len(models) > 1:
+        others = [n for n in result.meta["agents"] if n not in names]
+        table = seed_summary(result.rows, names, others, label=name)
+        (Path(args.out) / "seeds.md").write_text(table + "\n")
+        print(f"\n{name} over {len(models)} training seeds (mean ± sd of the per-model means):\n")
+        print(table)
+    print("wrote " + ", ".join(str(p) for p in result.paths.values()))
+    return 0
+
+
+def _engine_kw(args: argparse.Namespace) -> dict:
+    # evaluate's --engine (from cli.evaluate._common, once evaluate() takes an engine): passed
+    # on only when set, so this works with and without that option.
+    engine = getattr(args, "engine", None)
+    return {} if engine in (None, "local") else {"engine": engine}
+
+
+def _model_names(name: str, models: list[Path]) -> list[str]:
+    """One agent name per model: ``name`` alone, else ``name_<run folder>`` (``ppo_seed_0``),
+    or ``name_<i>`` when run folders repeat."""
+    if len(models) == 1:
+        return [name]
+    # best/best_model.zip and checkpoints/*.zip name their run folder, one level up.
+    runs = [m.parent.parent if m.parent.name in ("best", "checkpoints") else m.parent
+            for m in models]
+    tags = [r.name for r in runs]
+    if len(set(tags)) < len(tags):
+        tags = [str(i) for i in range(len(models))]
+    return [f"{name}_{t}" for t in tags]
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from haru_sim.policies.rl import plot_training_curve
+
+    print(f"wrote {plot_training_curve(args.run, args.out, args.window)}")
+    return 0
+
+
+def _train_env(model: Path) -> tuple[dict, str | None]:
+    """The env settings (minus the spaces and data) and corpus of the run that saved ``model``,
+    from the ``config.json`` beside it (or one folder up, for best/ and checkpoints/)."""
+    for d in (model.parent, model.parent.parent):
+        cfg = d / "config.json"
+        if cfg.is_file():
+            env = dict(json.loads(cfg.read_text()).get("env_kwargs") or {})
+            corpus = env.get("corpus")
+            return {k: v for k, v in env.items() if k not in _NOT_FOR_EVAL}, corpus
+    return {}, None

@@ -87,7 +87,14 @@ class RayEngine:
                                   **self.init_kwargs}
             if self.local_mode:
                 kw["local_mode"] = True
-            self.ray.init(address=self.address, **kw)
+            try:
+                self.ray.init(address=self.address, **kw)
+            except RuntimeError as exc:
+                if "local_mode" not in str(exc):
+                    raise
+                # Ray 2.48+ dropped local mode: run a single-node cluster on this machine.
+                kw.pop("local_mode")
+                self.ray.init(address=self.address, **kw)
 
     def imap_unordered(self, fn: Callable[[T], R], items: Iterable[T], workers: int = 1
                        ) -> Iterator[R]:

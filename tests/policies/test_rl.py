@@ -293,5 +293,7 @@ def test_ray_engine_missing_names_the_extra(tmp_path):
 
 @pytest.mark.skipif(not ray_available(), reason="ray not installed (pip install 'haru-sim[ray]')")
 def test_ray_engine_local_mode():
+    # Ray 2.48+ has no local mode: the engine then starts a one-node cluster on this machine.
     eng = get_engine("ray", local_mode=True, init_kwargs={"num_cpus": 1})
-    assert sorted(eng.imap_unordered(abs, [-1, -2, -3], workers=2)) == [1, 2, 3]
+    # A Python function (Ray refuses builtins); cloudpickle ships the lambda by value.
+    assert sorted(eng.imap_unordered(lambda x: abs(x), [-1, -2, -3], workers=2)) == [1, 2, 3]

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from haru_sim.cli.evaluate import _common, _ints, nonnegative_int, parse_sets, positive_int
 from haru_sim.errors import ConfigError
+from haru_sim.policies.learned import ALGOS
 
 # Training-only env settings that the evaluation sets itself (or must not inherit).
 _NOT_FOR_EVAL = ("preset", "corpus", "split", "dialogue_id", "obs_mode", "action_mode")
@@ -32,8 +33,8 @@ def register(subparsers) -> None:
     rl = subparsers.add_parser("rl", help="reinforcement-learning baselines (Stable-Baselines3)")
     sub = rl.add_subparsers(dest="rl_command", required=True, metavar="RL_COMMAND")
 
-    t = sub.add_parser("train", help="train PPO / A2C / DQN (resumes from the last checkpoint)")
-    t.add_argument("--algo", default="ppo", choices=("ppo", "a2c", "dqn"))
+    t = sub.add_parser("train", help="train PPO / A2C / DQN / RecurrentPPO (ppo_lstm; resumes from the last checkpoint)")
+    t.add_argument("--algo", default="ppo", choices=ALGOS)
     t.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
     t.add_argument("--timesteps", type=positive_int, default=None,
                    help="total env steps (default: n_timesteps of agents/rl/<algo>.yml)")
@@ -60,7 +61,7 @@ def register(subparsers) -> None:
     e.add_argument("--model", required=True, action="append",
                    help="a model .zip from rl train; repeat for one model per training seed "
                         "(then a mean +- sd over them is printed too)")
-    e.add_argument("--algo", default="ppo", choices=("ppo", "a2c", "dqn"))
+    e.add_argument("--algo", default="ppo", choices=ALGOS)
     e.add_argument("--name", default=None, help="the learned agent's name (default: the algo)")
     e.add_argument("--agents", default="reactive,mmvap", help="scripted agents beside it")
     e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")

@@ -103,7 +103,9 @@ def save_checkpoint(model: Any, out_dir: str | Path) -> Path:
              "action_space_rng": model.action_space.np_random.bit_generator.state,
              "last_obs": None if model._last_obs is None else np.array(model._last_obs),
              "last_episode_starts": None if last_starts is None else np.array(last_starts),
-             "envs": model.get_env().env_method("resume_state")}
+             "envs": model.get_env().env_method("resume_state"),
+             # RecurrentPPO: the LSTM states the next rollout starts from.
+             "lstm_states": getattr(model, "_last_lstm_states", None)}
     _atomic(resume_state_path(path), lambda p: p.write_bytes(pickle.dumps(state)))
     if getattr(model, "replay_buffer", None) is not None:
         _atomic(replay_buffer_path(path, steps), model.save_replay_buffer)
@@ -132,6 +134,8 @@ def restore_training_state(model: Any, ckpt: Path) -> dict[str, Any]:
     model._last_obs = last_obs
     if state["last_episode_starts"] is not None:
         model._last_episode_starts = state["last_episode_starts"]
+    if state.get("lstm_states") is not None:
+        model._last_lstm_states = state["lstm_states"]
     replay = replay_buffer_path(ckpt, state["num_timesteps"])
     if getattr(model, "replay_buffer", None) is not None and replay.is_file():
         model.load_replay_buffer(replay)

@@ -6,6 +6,9 @@ Each training env is, from the outside in::
                          actions so a resumed run rebuilds the env mid-episode by replaying them
     Monitor              one CSV row per episode: return, length, the score keywords
     EpisodeScoresInfo    the episode scores (and the env's step count) as top-level info keys
+    FrameStackObservation  (``frame_stack`` k > 1) the last k flat observations, shape (k, n),
+                         the first one repeated at reset (Gymnasium's wrapper; inside the
+                         replay, so a resumed env rebuilds its stack too)
     HaruMediationEnv     obs_mode "box" (the learner's flat Box)
 
 Seeding every episode from ``(seed, rank, episode index)`` rather than from a generator that
@@ -122,7 +125,7 @@ class ReplayableEpisodes(gym.Wrapper):
 
 
 def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
-                monitor_file: str | None = None) -> Callable[[], gym.Env]:
+                monitor_file: str | None = None, frame_stack: int = 1) -> Callable[[], gym.Env]:
     """A picklable factory of one training env (built inside the subprocess)."""
     kwargs = {**env_kwargs, **TRAIN_SPACES}
 
@@ -135,6 +138,10 @@ def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
         from stable_baselines3.common.monitor import Monitor
 
         env = gym.make(ENV_ID, **kwargs)
+        if frame_stack > 1:
+            from gymnasium.wrappers import FrameStackObservation
+
+            env = FrameStackObservation(env, frame_stack, padding_type="reset")
         env = EpisodeScoresInfo(env)
         env = Monitor(env, filename=monitor_file, info_keywords=MONITOR_KEYS)
         env = ReplayableEpisodes(env, seed, rank)
@@ -145,9 +152,9 @@ def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
 
 
 def make_vec_env(env_kwargs: Mapping[str, Any], n_envs: int, seed: int,
-                 monitor_dir: Path | None = None, tag: str = "run"):
+                 monitor_dir: Path | None = None, tag: str = "run", frame_stack: int = 1):
     """``n_envs`` training envs: SubprocVecEnv (spawn), or DummyVecEnv for one; Monitor files
-    ``monitor_dir/<tag>_env<rank>.monitor.csv``."""
+    ``monitor_dir/<tag>_env<rank>.monitor.csv``; ``frame_stack`` observations per env."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = []
@@ -156,7 +163,7 @@ def make_vec_env(env_kwargs: Mapping[str, Any], n_envs: int, seed: int,
         if monitor_dir is not None:
             monitor_dir.mkdir(parents=True, exist_ok=True)
             mon = str(monitor_dir / f"{tag}_env{rank}")
-        fns.append(make_env_fn(env_kwargs, rank, seed, mon))
+        fns.append(make_env_fn(env_kwargs, rank, seed, mon, frame_stack))
     if n_envs == 1:
         return DummyVecEnv(fns)
     try:

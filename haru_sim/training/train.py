@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from haru_sim.errors import ConfigError
-from haru_sim.mediation.contract import ENV_ID
-from haru_sim.policies.learned import algo_class
+from haru_sim.mediation.contract import ENV_ID, OBS_COLUMNS
+from haru_sim.policies.learned import algo_class, record_observation_layout
 from haru_sim.training.checkpoints import (
     CHECKPOINT_PREFIX,
     make_checkpoint_callback,
@@ -90,10 +90,13 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     if n_envs is not None:
         hp["n_envs"] = n_envs
     n_envs = int(hp.pop("n_envs", 1))
+    frame_stack = int(hp.pop("frame_stack", 1) or 1)
     target = int(timesteps if timesteps is not None else hp.pop("n_timesteps", 100_000))
     hp.pop("n_timesteps", None)
     if n_envs < 1 or target < 1:
         raise ConfigError(f"need n_envs >= 1 and timesteps >= 1, got {n_envs}, {target}")
+    if frame_stack < 1:
+        raise ConfigError(f"frame_stack must be >= 1, got {frame_stack}", field="frame_stack")
     for name, value in (("checkpoint_freq", checkpoint_freq), ("eval_freq", eval_freq)):
         if value < 0:
             raise ConfigError(f"{name} must be >= 0 (0: off), got {value}", field=name)
@@ -116,7 +119,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    config = {"algo": algo, "seed": seed, "n_envs": n_envs, "policy": policy,
+    config = {"algo": algo, "seed": seed, "n_envs": n_envs, "frame_stack": frame_stack,
+              "obs_columns": list(OBS_COLUMNS), "policy": policy,
               "policy_kwargs": policy_kwargs, "hyperparams": hp, "env_kwargs": env_kwargs,
               "env_id": ENV_ID}
     config_path = out / "config.json"
@@ -139,7 +143,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     t0 = time.perf_counter()
     start = ckpt[1] if ckpt else 0
     tag = f"run{start}"
-    venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag)
+    venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag, frame_stack=frame_stack)
     rng_states = None
     try:
         if ckpt is not None:
@@ -150,6 +154,9 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
         else:
             model = cls(policy, venv, seed=seed, device="cpu", verbose=verbose,
                         policy_kwargs=policy_kwargs, **hp)
+            # The columns by name (and the stack) go into every saved zip: a model keeps
+            # loading when the contract gains columns (haru_sim.policies.learned).
+            record_observation_layout(model, OBS_COLUMNS, frame_stack)
         formats = ["csv"] + (["stdout"] if verbose else [])
         if _tensorboard_available():
             formats.append("tensorboard")

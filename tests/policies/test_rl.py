@@ -1,5 +1,7 @@
 """The learned policy: the shipped PPO model loads through its agent preset and acts on either
-observation mode; bad model files give typed errors. (Training: tests/training.)"""
+observation mode; a model reads its observation columns by name (the recorded list, or the
+legacy 30-column layout), so it survives a contract with more columns and names a missing one;
+bad model files give typed errors. (Training: tests/training.)"""
 
 from __future__ import annotations
 
@@ -7,9 +9,9 @@ import numpy as np
 import pytest
 
 from haru_sim.errors import ConfigError
-from haru_sim.mediation.contract import OBS_BLOCKS, OBS_SIZE, as_obs_dict, encode_discrete
+from haru_sim.mediation.contract import OBS_BLOCKS, OBS_COLUMNS, as_obs_dict, encode_discrete
 from haru_sim.paths import AGENTS_DIR
-from haru_sim.policies import LearnedPolicy, load_agent, make_policy, policy_entry
+from haru_sim.policies import LearnedPolicy, learned, load_agent, make_policy, policy_entry
 
 SHIPPED = AGENTS_DIR / "rl" / "ppo_default" / "model.zip"
 
@@ -36,7 +38,8 @@ def test_shipped_ppo_preset_loads_and_acts():
         # The Dict observation acts the same (flattened in the contract's order).
         np.testing.assert_array_equal(pol.act(as_obs_dict(flat), {}), a)
         # The model's own Discrete index maps to [gaze, intervention] by the contract's rule.
-        index, _ = pol.model.predict(flat, deterministic=True)
+        # (on the columns it was trained on, picked by name)
+        index, _ = pol.model.predict(pol.observe(flat), deterministic=True)
         assert encode_discrete(*a) == int(index)
         acts.append(a)
     acts = np.array(acts)
@@ -66,5 +69,70 @@ def test_learned_policy_refuses_other_spaces(tmp_path):
     env = gym.make("CartPole-v1")
     path = tmp_path / "cartpole.zip"
     PPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu").save(path)
-    with pytest.raises(ConfigError, match=f"flat Box of {OBS_SIZE}"):
+    with pytest.raises(ConfigError, match=r"30 columns, a Box of shape \(30,\)"):
         make_policy("rl", path=str(path))
+
+
+def test_shipped_ppo_reads_the_legacy_columns_by_name():
+    pol = load_agent("ppo").build()
+    # Saved before models recorded their columns: the frozen 30-column layout.
+    assert pol.columns == learned.LEGACY_OBS_COLUMNS and pol.frame_stack == 1
+    assert all(c in learned.OBS_COLUMNS for c in pol.columns)
+
+
+def _fake_contract(monkeypatch, columns):
+    """The learned policy as it would run against a contract whose flat columns are
+    ``columns`` (observations handed to it flat in that order)."""
+    monkeypatch.setattr(learned, "OBS_COLUMNS", tuple(columns))
+    monkeypatch.setattr(learned, "flat_index", tuple(columns).index)
+    monkeypatch.setattr(learned, "as_obs_dict", lambda obs: obs)
+    monkeypatch.setattr(learned, "flatten_obs", lambda obs: np.asarray(obs, np.float32))
+
+
+def test_shipped_ppo_keeps_acting_when_the_vap_block_gains_a_column(monkeypatch):
+    legacy = learned.LEGACY_OBS_COLUMNS
+    by_name = [dict(zip(OBS_COLUMNS, o, strict=True)) for o in _observations(30)]
+    wider = (*legacy[:8], "p_silence", *legacy[8:])  # the vap block gains a column
+    _fake_contract(monkeypatch, wider)
+    pol = learned.LearnedPolicy(learned.LearnedConfig(path=str(SHIPPED)))
+    rng = np.random.default_rng(1)
+    for row in by_name:
+        old = np.array([row[c] for c in legacy], np.float32)
+        new = np.concatenate([old[:8], rng.uniform(0, 1, 1), old[8:]]).astype(np.float32)
+        index, _ = pol.model.predict(old, deterministic=True)
+        assert encode_discrete(*pol.act(new, {})) == int(index)
+
+
+def test_a_column_the_contract_lost_is_named(monkeypatch):
+    _fake_contract(monkeypatch, [c for c in learned.LEGACY_OBS_COLUMNS if c != "p_bc_B"])
+    with pytest.raises(ConfigError, match=r"column\(s\) \['p_bc_B'\]"):
+        learned.LearnedPolicy(learned.LearnedConfig(path=str(SHIPPED)))
+
+
+def test_recorded_columns_and_frame_stack_are_read_by_name(tmp_path):
+    """A model that recorded a few columns in its own order (and a stack of 3) is fed exactly
+    those values, oldest frame first, the first frame repeated at an episode's start."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    columns = ["gaze_on_B", "va_prob_A", "current_mutual_silence_s"]
+
+    class Probe(gym.Env):
+        observation_space = gym.spaces.Box(-100, 100, (3, len(columns)), np.float32)
+        action_space = gym.spaces.MultiDiscrete([3, 3])
+
+    model = PPO("MlpPolicy", Probe(), n_steps=8, batch_size=8, device="cpu")
+    learned.record_observation_layout(model, columns, frame_stack=3)
+    path = tmp_path / "probe.zip"
+    model.save(path)
+    pol = make_policy("rl", path=str(path))
+    assert pol.columns == tuple(columns) and pol.frame_stack == 3
+    obs = _observations(3, seed=4)
+    pick = [learned.flat_index(c) for c in columns]
+    first = pol.observe(as_obs_dict(obs[0]))
+    np.testing.assert_array_equal(first, np.stack([obs[0][pick]] * 3))
+    pol.observe(obs[1])
+    np.testing.assert_array_equal(pol.observe(obs[2]), np.stack([o[pick] for o in obs]))
+    pol.reset(0)  # a new episode starts a new stack
+    np.testing.assert_array_equal(pol.observe(obs[2]), np.stack([obs[2][pick]] * 3))
+    assert pol.act(obs[1], {}).shape == (2,)

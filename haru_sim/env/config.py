@@ -58,7 +58,7 @@ class EnvConfig:
     ``physics`` ("mujoco" dynamics, or "kinematic": joints set to the ramped setpoints, no
     dynamics; faster), ``gaze_tolerance_deg``.
     Task: ``intervention_s``, ``scoring`` (other :class:`ScoringConfig` fields), the reward
-    weights ``reward_*``.
+    weights ``reward_*`` (:mod:`haru_sim.env.reward`: terms, scales, defaults).
     People: ``response`` ("closed_loop": the people respond to the robot by the rules of
     :mod:`haru_sim.env.response`; "open_loop": the recording replays as it was, the scores and
     rewards of earlier versions), ``response_params`` (fields of
@@ -93,7 +93,14 @@ class EnvConfig:
     gaze_tolerance_deg: float = 5.0
     intervention_s: float = 1.0
     scoring: dict = field(default_factory=dict)
-    reward_gaze: float = 0.05
+    # The reward weights (haru_sim/env/reward.py has the table): per second on an expected
+    # person (0.05 a step at 20 Hz); the share of the recording's floor-share baseline taken
+    # off it (1: a static gaze earns nothing); per floor transfer reached in time; per judged
+    # intervention; per radian of head travel. These defaults are the reward of earlier
+    # versions; agents/rl/*.yml turn the baseline and the shift term on.
+    reward_gaze: float = 1.0
+    reward_gaze_baseline: float = 0.0
+    reward_gaze_shift: float = 0.0
     reward_appropriate: float = 1.0
     reward_inappropriate: float = -1.0
     reward_head_motion: float = -0.01

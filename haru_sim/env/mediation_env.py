@@ -117,12 +117,16 @@ class HaruMediationEnv(gym.Env, EzPickle):
     The reward of a step is the sum of four terms (contract ``REWARD_TERMS``), each in
     ``info["reward_terms"]``:
 
-    - ``gaze``: ``+reward_gaze`` (0.05) when, at the end of the step, the gaze is on a person
-      whom the scorer counts as right (``scoring.expected_gaze``: the floor holder, or the next
-      speaker in the anticipation window before a shift). Closed loop it is read from the
-      recording at the recording time the step starts at: the conversation's future (who
-      speaks next) is not known yet, so this approximates the scorer, which reads the
-      simulated conversation once it has happened;
+    - ``gaze``: ``reward_gaze`` (1.0) per second (0.05 a step at 20 Hz) when, at the end of the
+      step, the gaze is on a person whom the scorer counts as right (``scoring.expected_gaze``:
+      the floor holder, or the next speaker in the anticipation window before a shift), less
+      ``reward_gaze_baseline`` (0; 1 makes any static gaze earn zero over the window) times
+      the share of the window in which that person is expected; plus ``reward_gaze_shift``
+      (0) once per floor transfer whose new holder the gaze moves onto within the anticipation
+      window or ``quick_shift_s`` after the onset. Closed loop it is read from the recording at
+      the recording time the step starts at: the conversation's future (who speaks next) is
+      not known yet, so this approximates the scorer, which reads the simulated conversation
+      once it has happened;
     - ``inappropriate``: ``reward_inappropriate`` (-1) for an intervention that the scorer's
       judge (``scoring.judge_intervention``) finds inappropriate: at once if someone speaks at
       its start (closed loop: a barge-in), else when its ``intervention_s`` has passed and
@@ -137,8 +141,11 @@ class HaruMediationEnv(gym.Env, EzPickle):
     - ``head_motion``: ``reward_head_motion`` (-0.01) per radian of hinge-joint travel in the
       step.
 
-    The reward is a training signal, not the evaluation: the episode's scores are in the last
-    step's ``info["episode_scores"]`` (docs/scoring.md).
+    Gaze terms are per second, the shift and intervention terms per event, head motion per
+    radian (:mod:`haru_sim.env.reward` prices them, with array-friendly functions). The
+    defaults reproduce the reward of earlier versions; the RL baselines (``agents/rl/*.yml``)
+    set their own weights. The reward is a training signal, not the evaluation: the
+    episode's scores are in the last step's ``info["episode_scores"]`` (docs/scoring.md).
 
     ## Starting State
     The robot in its home keyframe with the gaze target "group"; a dialogue of the split drawn
@@ -180,7 +187,7 @@ class HaruMediationEnv(gym.Env, EzPickle):
     ``perception_latency_s``, ``audio_snr_db``, ``face_dropout``, ``av_desync_s``,
     ``face_view_margin``, ``motor_speed_scale``, ``motor_rate_hz`` (100, or 20 for speed),
     ``physics`` ("mujoco" or "kinematic"), ``gaze_tolerance_deg``, ``intervention_s``,
-    ``scoring`` (other ``ScoringConfig`` fields), ``reward_gaze``, ``reward_appropriate``,
+    ``scoring`` (other ``ScoringConfig`` fields), ``reward_gaze``, ``reward_gaze_baseline``, ``reward_gaze_shift``, ``reward_appropriate``,
     ``reward_inappropriate``, ``reward_head_motion``, ``response`` ("closed_loop" /
     "open_loop"), ``response_params`` (``ResponseConfig`` fields), ``robot_self_noise_db``
     (closed loop, live perception: the robot's own voice on the people's microphones, dB

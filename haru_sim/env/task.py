@@ -55,6 +55,7 @@ from haru_sim.env.config import EnvConfig
 from haru_sim.env.interaction import InteractionConfig, InteractionTracker, interaction_stats
 from haru_sim.env.perception import Episode, Perception
 from haru_sim.env.response import ClosedLoopConversation
+from haru_sim.env.reward import EpisodeReward
 from haru_sim.mediation.contract import (
     GAZE_TARGETS,
     INTERACTION_BLOCK,
@@ -66,8 +67,6 @@ from haru_sim.mediation.contract import (
     addressee_of,
 )
 from haru_sim.mediation.scoring import (
-    APPROPRIATE,
-    INAPPROPRIATE,
     ClosedLoopRecord,
     EpisodeScores,
     EpisodeTimeline,
@@ -197,7 +196,7 @@ class MediationTask:
                 config=self.config.response_config(), rng=rng)
         conv = self.conversation
         self.judge = InterventionJudge(truth, None if conv is None else conv.events)
-        self._expected = truth.expected  # read every step
+        self.reward = EpisodeReward.of_config(self.config, truth, self.n)  # env/reward.py
         self._step_r = episode.start_s  # recording time at the current step's start
         self._step_held = False
         p = self.perception
@@ -375,9 +374,7 @@ class MediationTask:
         # Closed loop: the recording's expected gaze at the step's mapped recording frame.
         f = k if self.conversation is None else min(
             self.truth.frame(self._step_r - self.episode.start_s), self.truth.n - 1)
-        if gaze >= 0 and self._expected[f, gaze]:
-            terms["gaze"] = cfg.reward_gaze
-        terms["head_motion"] = cfg.reward_head_motion * sensed.head_travel
+        self.reward.step(terms, f, gaze, sensed.head_travel)
         if self._pending:
             self._settle(terms)
         truncated = self.step_index >= self.n
@@ -429,10 +426,7 @@ class MediationTask:
 
     def _reward(self, verdict: Verdict, terms: dict[str, float]) -> None:
         """An inappropriate intervention costs; only the one covering an opportunity earns."""
-        if verdict.outcome == INAPPROPRIATE:
-            terms["inappropriate"] += self.config.reward_inappropriate
-        elif verdict.outcome == APPROPRIATE and verdict.covers:
-            terms["appropriate"] += self.config.reward_appropriate
+        self.reward.verdict(terms, verdict)
 
     # -- observation -----------------------------------------------------------------------------
     def observation_blocks(self) -> tuple[np.ndarray, ...]:

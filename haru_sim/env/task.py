@@ -349,7 +349,7 @@ class MediationTask:
 
     def end_step(self, sensed: Sensed) -> StepOutcome:
         """What the physics sensed at the end of the step: perception, statistics, reward."""
-        cfg, k, terms = self.config, self.step_index, self._terms
+        k, terms = self.step_index, self._terms
         self._sensed = sensed
         gaze = sensed.looked_at
         self._gaze[k] = gaze

@@ -181,7 +181,10 @@ class EpisodeReward:
         """Set the ``gaze`` and ``head_motion`` terms of a step whose gaze ended on
         ``looked_at``, priced at ground-truth frame ``frame``."""
         ref, w = self.ref, self.weights
-        gaze = float(gaze_reward(looked_at, ref.expected[frame], ref.baseline, w, self.dt))
+        # gaze_reward for one step, in scalars (the env's hot path; tests check they agree)
+        gaze = (w.gaze * self.dt * (float(ref.expected[frame, looked_at])
+                                    - w.gaze_baseline * float(ref.baseline[looked_at]))
+                if looked_at >= 0 else 0.0)
         arrived = looked_at if looked_at != self._previous else -1
         self._previous = looked_at
         k = int(ref.shift_index[frame])

@@ -102,6 +102,12 @@ def test_the_functions_take_arrays():
     np.testing.assert_allclose(shift_reward(np.array([-1, 0, 1]), np.array([0, 0, 0]), w),
                                [0.0, 0.3, 0.0])
     np.testing.assert_allclose(head_motion_reward(np.array([1.0, 0.5]), w), [-0.01, -0.005])
+    # The env's per-step (scalar) path prices a step as the array function does.
+    truth = _truth()
+    r = EpisodeReward(RewardWeights(gaze=2.0, gaze_baseline=0.5), truth, truth.n, 0.05)
+    gaze = np.tile([0, 1, -1, 1], truth.n // 4)
+    np.testing.assert_allclose(_run(r, list(gaze)), gaze_reward(
+        gaze, truth.expected, np.tile(r.ref.baseline, (truth.n, 1)), r.weights, 0.05))
 
 
 @pytest.mark.parametrize("response", ["open_loop", "closed_loop"])

@@ -45,6 +45,9 @@ params:
   # (AUC 0.83), while p_future did not separate them (AUC 0.50): only a confident p_future blocks.
   quiet_max_p_now: 0.6
   quiet_max_p_future: 0.9
+  # ... and the model's p_silence (P(nobody speaks in the next 1.2 s, enough for a 1 s
+  # prompt), from the 256-state distribution) at least this: "more likely silent than not".
+  quiet_min_p_silence: 0.5
   # Seconds of mutual silence (with a quiet prediction) before prompting the less talkative
   # person. The scorer's long-silence opportunity is 2.5 s; a prompt needs 1 s of it to run.
   silence_s: 1.2

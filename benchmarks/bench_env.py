@@ -39,7 +39,7 @@ from haru_sim.dialogue.model import (
 )
 from haru_sim.env import HaruMediationEnv
 from haru_sim.env.perception import Episode, OraclePerception
-from haru_sim.mediation.contract import ANNOTATION_RATE_KEY, ANNOTATION_STEMS, VAP_BLOCK
+from haru_sim.mediation.contract import ANNOTATION_RATE_KEY, annotation_arrays
 
 DURATION = 180.0
 
@@ -78,7 +78,7 @@ def make_corpus(root: Path) -> tuple[Path, Path]:
         ids.append(d.id)
         p = OraclePerception()
         p.reset(Episode(d, 0.0, d.duration), np.random.default_rng(0))
-        arrays = {key: p.rows[:, VAP_BLOCK.slice(stem)] for key, stem in ANNOTATION_STEMS.items()}
+        arrays = annotation_arrays(p.rows)
         np.savez(ann / f"{d.id}.npz", **arrays, **{ANNOTATION_RATE_KEY: np.float64(50.0)})
     Corpus.create(root, ids, fractions=(1.0, 0.0, 0.0))
     return root, ann

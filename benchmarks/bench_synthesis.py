@@ -2,9 +2,11 @@
 
 Prints: the timing process alone; audio + voice activity (espeak-ng, F0 shaping, inhalations,
 mixing) in one process; the cue tracks (the face representation) separately; rendered 64x64
-face crops through the old path (the whole scene, one person at a time) and through
-``FaceRenderer`` on the same poses, with how many pixels differ; the whole corpus path (fresh
-worker processes, session folders written) and its face streams in two worker processes; and
+face crops on the same poses through the old path (the whole scene, one person at a time),
+``FaceRenderer`` drawing directly (how many pixels differ from the old) and the face render
+table (``haru_sim.robot.face_table``: how far its pixels are from the direct render, and what
+building it costs); the whole corpus path (fresh worker processes, session folders written)
+and its face streams in two worker processes (from the render table, and drawn directly); and
 the time and peak Python-heap memory (tracemalloc) to read a 10-minute window of a 2-hour
 session's ``audio.wav``.
 Usage: ``python benchmarks/bench_synthesis.py [minutes]``.
@@ -62,10 +64,32 @@ def main(minutes: float = 3.0) -> None:
     print(f"all of one dialogue, 1 proc    : {seconds / dt:10.1f}x real time")
 
     # Rendered face crops (the face stream `corpus synth --faces` writes): 2 people x 25 fps.
-    # Old path (the whole scene, one person at a time) and new (FaceRenderer) on the same poses.
-    from haru_sim.robot.faces import FaceRenderer, render_face_reference
+    # Three paths on the same poses: the old one (the whole scene, one person at a time), the
+    # direct FaceRenderer (the same pixels) and the render table (interpolated; built first,
+    # into a temporary cache, by two processes as `corpus faces` does on first use).
+    import multiprocessing as mp
+    import os
+
+    from haru_sim.robot.face_table import FaceTable
+    from haru_sim.robot.faces import (
+        FaceRenderer,
+        _worker_init,
+        ensure_face_table,
+        render_face_reference,
+    )
     from haru_sim.robot.render import SceneRenderer
     from haru_sim.robot.scene import HaruScene
+
+    cache = tempfile.TemporaryDirectory()
+    os.environ["HARU_SIM_CACHE"] = cache.name  # the corpus steps below use this table too
+    t, c = time.perf_counter(), time.process_time()
+    with mp.get_context("spawn").Pool(2, initializer=_worker_init, initargs=(64,)) as pool:
+        folder = ensure_face_table(size=64, map_fn=pool.map)
+        pool.close()
+        pool.join()
+    build_dt, build_cpu = time.perf_counter() - t, time.process_time() - c
+    table = FaceTable.load(folder)
+    nodes = 2 * int(np.prod(table.grid.shape))
 
     frames = 250
     rng = np.random.default_rng(0)
@@ -84,13 +108,25 @@ def main(minutes: float = 3.0) -> None:
     t, c = time.perf_counter(), time.process_time()
     new = renderer.render_pair(tracks)
     new_dt, new_cpu = time.perf_counter() - t, time.process_time() - c
+    t, c = time.perf_counter(), time.process_time()
+    tabled = renderer.render_pair(tracks, table=table)
+    tab_dt, tab_cpu = time.perf_counter() - t, time.process_time() - c
     renderer.close()
     differing = sum(int((old[p] != new[p]).sum()) for p in "AB")
-    for name, dt, cpu in (("old (whole scene)", old_dt, old_cpu), ("new (FaceRenderer)", new_dt, new_cpu)):
-        crops = 2 * frames
-        print(f"face crops 64x64, {name:18s}: {crops / dt:7.0f} crops/s, {crops / dt / 50:6.1f}x real time "
-              f"({dt / crops * 1e3:.2f} ms per crop wall, {cpu / crops * 1e3:.2f} ms CPU; 2 people at 25 fps)")
-    print(f"face crops, new vs old pixels    : {differing} of {2 * frames * 64 * 64} differ")
+    crops = 2 * frames
+    for name, dt, cpu in (("old (whole scene)", old_dt, old_cpu),
+                          ("FaceRenderer, direct", new_dt, new_cpu),
+                          ("render table", tab_dt, tab_cpu)):
+        print(f"face crops 64x64, {name:20s}: {crops / dt:7.0f} crops/s, {crops / dt / 50:6.1f}x "
+              f"real time per process ({dt / crops * 1e3:.3f} ms per crop wall, "
+              f"{cpu / crops * 1e3:.3f} ms CPU; 2 people at 25 fps)")
+    print(f"face crops, direct vs old pixels   : {differing} of {crops * 64 * 64} differ")
+    error = np.concatenate([np.abs(tabled[p].astype(int) - new[p]).ravel() for p in "AB"])
+    print(f"face crops, table vs direct pixels : mean |difference| {error.mean():.2f} grey levels "
+          f"of 255, {100 * (error > 32).mean():.2f} % of pixels off by more than 32, "
+          f"max {error.max()}")
+    print(f"face render table build (once)     : {build_dt:.1f} s wall, 2 processes, {nodes} "
+          f"renders ({build_cpu:.1f} s CPU in this process)")
 
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
@@ -102,11 +138,12 @@ def main(minutes: float = 3.0) -> None:
         from haru_sim.robot.faces import render_session_faces
 
         sessions = [Path(tmp) / s for s in Corpus.open(tmp).sessions]
-        t = time.perf_counter()
-        render_session_faces(sessions, workers=2)
-        dt = time.perf_counter() - t
-        print(f"corpus face streams, 2 workers : {2 * seconds / dt:10.1f}x real time ({dt:.2f} s for "
-              f"{2 * minutes:g} min incl. process start and compressed writes)")
+        for name, exact in (("render table", False), ("drawn directly", True)):
+            t = time.perf_counter()
+            render_session_faces(sessions, workers=2, exact=exact)
+            dt = time.perf_counter() - t
+            print(f"corpus face streams, 2 workers, {name:14s}: {2 * seconds / dt:7.1f}x real time "
+                  f"({dt:.2f} s for {2 * minutes:g} min incl. process start and compressed writes)")
 
         wav = Path(tmp) / "long.wav"
         block = (0.05 * np.random.default_rng(0).standard_normal((60 * 16000, 2))).astype(np.float32)
@@ -122,6 +159,7 @@ def main(minutes: float = 3.0) -> None:
         tracemalloc.stop()
         print(f"10-min window of a 2-h WAV     : {dt * 1000:8.0f} ms, peak {peak / 2**20:.0f} MiB "
               f"(the window itself is {x.nbytes / 2**20:.0f} MiB; the file {wav.stat().st_size / 2**20:.0f} MiB)")
+    cache.cleanup()
 
 
 if __name__ == "__main__":

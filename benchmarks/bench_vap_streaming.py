@@ -73,6 +73,29 @@ def run_variant(threads: int, variant: str, seconds: float, queue) -> None:
     queue.put(res)
 
 
+def run_tiny(threads: int, frames: int, queue) -> None:
+    """Per-frame time of the tests' tiny audio+face model (dim 32, 16 px faces): it must keep
+    up with 50 Hz (under 20 ms a frame) even on a shared CPU. A timing, so a benchmark and not a
+    unit test."""
+    import torch
+
+    from haru_sim.vap.model import MMVAP, MMVAPConfig
+    from haru_sim.vap.streaming import StreamingMMVAP
+
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    model = MMVAP(MMVAPConfig(dim=32, heads=2, conv_layers=2, conv_kernel=3, self_layers=1,
+                              cross_layers=1, context_seconds=1.0, face_context_seconds=0.4,
+                              face_size=16, dropout=0.0, use_va=True)).eval()
+    streamer = StreamingMMVAP(model)
+    hop = torch.zeros(2, model.config.hop)
+    face = torch.zeros(2, 16, 16, dtype=torch.uint8)
+    start = time.perf_counter()
+    for _ in range(frames):
+        streamer.step(hop, torch.zeros(2), face)
+    queue.put({"ms_per_frame": 1000 * (time.perf_counter() - start) / frames})
+
+
 def _inputs(torch, n_frames: int, hop: int, face: int = 64):
     g = torch.Generator().manual_seed(0)
     audio = torch.randn(2, n_frames * hop, generator=g) * 0.1
@@ -222,6 +245,7 @@ def main() -> None:
     train = _in_child(run_training_cost, args.threads, args.train_steps)
     variants = {v: _in_child(run_variant, args.threads, v, min(args.seconds, 20.0))
                 for v in ("audio", "va")}
+    tiny = _in_child(run_tiny, args.threads, 50)
 
     print(f"MM-VAP audio+face, {'model ' + args.model if args.model else 'default size'}: {stream['params']:,} parameters "
           f"({stream['params'] * 4 / 1e6:.1f} MB float32), 50 Hz, context "
@@ -250,10 +274,12 @@ def main() -> None:
     for name, res in variants.items():
         print(f"streaming, {name}-only variant ({res['params']:,} parameters): median "
               f"{res['median_ms']:.2f} ms, p99 {res['p99_ms']:.2f} ms, RTF {res['rtf']:.3f}")
+    ok = "keeps up with 50 Hz" if tiny["ms_per_frame"] < 20.0 else "SLOWER than 50 Hz"
+    print(f"streaming, the tests' tiny model: {tiny['ms_per_frame']:.2f} ms per frame ({ok})")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"stream": stream, "recompute": recompute, "train": train,
-                       "variants": variants}, fh, indent=2)
+                       "variants": variants, "tiny": tiny}, fh, indent=2)
 
 
 if __name__ == "__main__":

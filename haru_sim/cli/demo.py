@@ -7,7 +7,8 @@ killed run resumes):
 
 1. synthesise the evaluation corpus (``corpus synth``, seed 1, 42 minutes, split half
    validation / half test; the shipped model was trained on seed 0, so nothing here was seen);
-2. render the test sessions' face crops (``corpus faces --split test``, two worker processes);
+2. render the test sessions' face crops (``corpus faces --split test``, two worker processes,
+   from the face render table, which the first run on a machine renders into the user cache);
 3. run the shipped audio+face MM-VAP over them (what ``vap annotate --split test`` writes: the
    same function, one torch thread per process, the sessions shared by two processes);
 4. score the reactive silence baseline, the MM-VAP mediator and the oracle on the test split,
@@ -22,23 +23,37 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from haru_sim.paths import ASSETS_DIR, REPO_ROOT
+from haru_sim.paths import MMVAP_AUDIO_FACE, REPO_ROOT, in_checkout
 
-DEFAULT_MODEL = ASSETS_DIR / "mmvap" / "synth_audio_face" / "model.pt"
+DEFAULT_MODEL = MMVAP_AUDIO_FACE
+#: The agents the table compares (names in agents/ or paths to YAML specs); the differences
+#: are paired against ``--baseline`` (evaluate's default: reactive).
+DEFAULT_AGENTS = "reactive,mmvap,oracle"
+
+
+def _work_root() -> Path:
+    """Where the corpus and the results go by default: the checkout when running from one,
+    else the current folder (an installed package's own folder may be read-only)."""
+    return REPO_ROOT if in_checkout() else Path.cwd()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the shipped defaults: predictive "
                                     "mediation vs. the reactive silence baseline")
-    p.add_argument("--corpus", type=Path, default=REPO_ROOT / "corpora" / "synth_eval",
+    p.add_argument("--corpus", type=Path, default=_work_root() / "corpora" / "synth_eval",
                    help="evaluation corpus folder (made if missing)")
     p.add_argument("--minutes", type=float, default=42.0, help="minutes of dialogue to make")
     p.add_argument("--corpus-seed", type=int, default=1, help="seed of the evaluation corpus")
     p.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="MM-VAP model file")
-    p.add_argument("--agents", default="reactive,mmvap,oracle")
+    p.add_argument("--agents", default=DEFAULT_AGENTS,
+                   help="comma-separated agents (names in agents/ or YAML files; default "
+                        f"{DEFAULT_AGENTS})")
+    p.add_argument("--baseline", default=None,
+                   help="one of --agents, which the differences are paired against "
+                        "(default: reactive)")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--out", type=Path, default=REPO_ROOT / "out" / "demo")
+    p.add_argument("--out", type=Path, default=_work_root() / "out" / "demo")
     p.set_defaults(func=_demo)
 
 
@@ -60,7 +75,8 @@ def _demo(args: argparse.Namespace) -> int:
         ("evaluate", ["evaluate", "--agents", args.agents, "--preset", "default",
                                "--corpus", str(corpus), "--split", "test", "--seeds", args.seeds,
                                "--workers", str(args.workers), "--set",
-                               f"annotations={annotations}", "--out", str(args.out)]),
+                               f"annotations={annotations}", "--out", str(args.out)]
+                     + ([] if args.baseline is None else ["--baseline", args.baseline])),
     ]
     print("haru-sim demo: predictive mediation (MM-VAP) vs. the reactive silence baseline, "
           f"on the held-out synthetic corpus {corpus}")

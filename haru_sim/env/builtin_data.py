@@ -8,7 +8,9 @@ folder of the user cache, which is built the first time it is asked for:
 
 1. a synthetic corpus (``haru_sim.dialogue.synth``; :data:`BUILTIN` gives its length, session
    length, seed and splits), audio, voice activity, words, cue tracks;
-2. the 25 fps face crops of every session (``haru_sim.robot.faces``, two worker processes);
+2. the 25 fps face crops of every session (``haru_sim.robot.faces``, two worker processes),
+   interpolated from the face render table (``haru_sim.robot.face_table``), which the first
+   build on a machine renders into the same cache (about 10 s on two cores);
 3. the shipped audio+face MM-VAP's outputs for every session, written by the same code as
    ``haru-sim vap annotate`` (``haru_sim.vap.evaluate.annotate``, one torch thread per
    process, two processes; :func:`annotate_sessions`) into ``annotations/``, so the default
@@ -19,7 +21,8 @@ validation, 1 test) and is deterministic: the same files, byte for byte, on ever
 (tested). The bigger corpora ``make data`` writes (``corpora/synth60``, 60 minutes, for RL;
 ``corpora/synth_dominant``) are named by the ``synth60`` and ``dominant_speaker`` presets.
 
-Where: ``$HARU_SIM_CACHE`` if set, else ``platformdirs.user_cache_dir("haru-sim")``; the corpus
+Where: ``$HARU_SIM_CACHE`` if set, else ``platformdirs.user_cache_dir("haru-sim")``
+(:func:`haru_sim.paths.cache_root`); the corpus
 is ``<cache>/corpora/<name>-v<version>/`` (the version changes when the recipe does, so an old
 cache is never read as a new one).
 
@@ -46,10 +49,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from haru_sim.errors import ConfigError
-from haru_sim.paths import ASSETS_DIR
+from haru_sim.paths import MMVAP_AUDIO_FACE, cache_root
 
 PREFIX = "builtin:"
-MODEL = ASSETS_DIR / "mmvap" / "synth_audio_face" / "model.pt"
+MODEL = MMVAP_AUDIO_FACE  # package data (haru_sim.paths), so a wheel install builds it too
 STAMP = "builtin.json"  # written last inside the temporary folder: the recipe and the file list
 LOCK_TIMEOUT_S = 1800.0
 
@@ -63,23 +66,14 @@ class BuiltinCorpus:
     seed: int = 0
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2)
     face_size: int = 64
-    version: int = 1
+    version: int = 2  # 2: face crops from the render table (haru_sim.robot.face_table)
 
 
 #: The built-in corpora by name. Dialogues are a little over the presets' 60 s episodes.
 BUILTIN: dict[str, BuiltinCorpus] = {
-    "synth_small": BuiltinCorpus(minutes=5.25, dialogue_minutes=1.05, seed=0),
+    "synth_small": BuiltinCorpus(minutes=5.25, dialogue_minutes=1.05, seed=0,
+                                 version=2),  # v2: annotations carry p_silence
 }
-
-
-def cache_root() -> Path:
-    """``$HARU_SIM_CACHE``, else the platform's user cache folder for haru-sim."""
-    env = os.environ.get("HARU_SIM_CACHE")
-    if env:
-        return Path(env).expanduser()
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("haru-sim"))
 
 
 def is_builtin(value: str | Path) -> bool:
@@ -162,8 +156,8 @@ def build(recipe: BuiltinCorpus, out: Path) -> Path:
 
     if not MODEL.is_file():
         raise ConfigError(f"{MODEL}: the shipped audio+face MM-VAP model is missing (the "
-                          "built-in corpus's annotations are its outputs); install haru-sim from "
-                          "a checkout of the repository, or set HARU_SIM_ROOT to one")
+                          "built-in corpus's annotations are its outputs); reinstall haru-sim, "
+                          "or set HARU_SIM_ROOT to a checkout of the repository")
     out = Path(out)
     if out.exists():
         raise ConfigError(f"{out}: already exists; build() writes a new folder")

@@ -98,13 +98,13 @@ class HaruMediationEnv(gym.Env, EzPickle):
     intervention apply from the start of the step.
 
     ## Observation Space
-    ``obs_mode="box"`` (default): a flat ``Box`` of 30 float32, the concatenation of the
+    ``obs_mode="box"`` (default): a flat ``Box`` of 31 float32, the concatenation of the
     ``"dict"`` mode's blocks in this order (contract ``OBS_BLOCKS`` names every column and its
     bounds; read values with ``contract.ObsView(obs)["p_future_B"]``, never by position):
 
     | block | n | columns |
     |---|---|---|
-    | vap | 8 | va_prob_A, va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B, p_bc_A, p_bc_B, as the perception produced them ``perception_latency_s`` ago |
+    | vap | 9 | va_prob_A, va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B, p_bc_A, p_bc_B, p_silence (P(nobody speaks in the next 1.2 s)), as the perception produced them ``perception_latency_s`` ago |
     | interaction | 8 | speaking_share_A, speaking_share_B (last 60 s); floor_acquisitions_per_min_A, floor_acquisitions_per_min_B (clipped at 60); current_mutual_silence_s (clipped at 10); overlaps_per_min (clipped at 60); seconds_since_last_intervention (60 when none yet, clipped at 60); robot_speaking (0/1) |
     | quality | 5 | face_visible_A, face_visible_B (face inside the eye camera view and not dropped); audio_snr_A_db_60, audio_snr_B_db_60 (SNR in dB / 60: clean = 1, no audio = 0); perception_latency_s |
     | robot | 9 | gaze_on_A, gaze_on_B (the gaze ray within ``gaze_tolerance_deg`` of the face); base_yaw, neck_tilt, pupil_horizontal, pupil_vertical, each divided by the largest absolute value of its range (so in [-1, 1], 0 = home); gaze_target_A, gaze_target_B, gaze_target_group (the commanded target one-hot; all 0 in joint mode) |

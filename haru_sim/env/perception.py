@@ -3,13 +3,19 @@
 Five modes behind one interface (:class:`Perception`), each producing, for every perception
 frame ``t`` (``frame_hz``, 50 Hz unless a model or annotation file says otherwise), the row
 the contract's ``VAP_BLOCK.columns`` (:mod:`haru_sim.mediation.contract`: ``va_prob_A,
-va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B, p_bc_A, p_bc_B``):
+va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B, p_bc_A, p_bc_B, p_silence``).
+``p_silence`` is the probability that nobody speaks in the first ``P_SILENCE_BINS`` (3)
+projection bins, the next 1.2 s (:func:`haru_sim.vap.probabilities.p_silence`); every mode
+produces it (the model modes from the 256-state distribution, the oracle 0 / 1 from the true
+future, calibrated from its simulated bin probabilities, the heuristic as stated below):
 
 - ``"precomputed"``: read from the ``<id>.npz`` that ``haru_sim.vap.evaluate.annotate`` wrote
   (keys: the contract's ``ANNOTATION_KEYS``; the file's ``ANNOTATION_RATE_KEY`` (``frame_hz``)
   sets the perception frame rate, 50 Hz when absent). The model saw every face and clean audio when the file was made, so gaze-dependent missing faces,
   ``audio_snr_db``, ``face_dropout`` and ``av_desync_s`` do NOT change these numbers; they are
-  still reported in the "quality" block. Fast: the episode is indexing only.
+  still reported in the "quality" block. Fast: the episode is indexing only. A file written
+  before ``p_silence`` joined the contract (or with another ``P_SILENCE_BINS``) is a
+  ``ConfigError`` naming it and the command that re-annotates.
 - ``"live"``: an MM-VAP model (``model``: a file for ``haru_sim.vap.model.load_model``, or an
   ``MMVAP``) run frame by frame through ``haru_sim.vap.streaming.StreamingMMVAP`` as the
   episode advances. Its input is degraded as the scenario says: white Gaussian noise added to
@@ -29,24 +35,34 @@ va_prob_B, p_now_A, p_now_B, p_future_A, p_future_B, p_bc_A, p_bc_B``):
   whole dialogue, so a window's last 2 s see the real future after the window; only past the
   recording's end is the future taken as silence). ``p_now`` / ``p_future`` are
   ``haru_sim.vap.probabilities.p_now`` / ``p_future`` of that one-hot state, ``p_bc`` the
-  backchannel-state mask of ``haru_sim.vap.zero_shot.bc_state_mask`` (0 or 1), ``va_prob`` the
-  true current activity.
+  backchannel-state mask of ``haru_sim.vap.zero_shot.bc_state_mask`` (0 or 1), ``p_silence``
+  1 exactly when the state is silent for both in its first three bins, ``va_prob`` the true
+  current activity. Closed loop the oracle is online and reads the *simulated* future instead:
+  see :class:`OraclePerception` and :func:`future_without_robot`.
 - ``"va_only"``: from voice activity alone. With ``model`` (an MM-VAP "va" variant, e.g. the
   Switchboard model) its outputs over the dialogue's true voice activity (the model is causal,
   so one offline pass equals streaming). Without a model, a fixed history heuristic, exactly:
   ``va_prob`` = the current frame's true activity; ``p_now`` = exponential moving averages of
   each person's activity with time constant 0.3 s, normalised over the two (0.5 / 0.5 when the
-  sum is below 1e-3); ``p_future`` the same with time constant 1.5 s; ``p_bc`` = 0.
+  sum is below 1e-3); ``p_future`` the same with time constant 1.5 s; ``p_bc`` = 0;
+  ``p_silence`` = the product over the two of ``1 -`` their 0.3 s average (near 1 once both
+  have been silent for about a second).
 - ``"calibrated"``: a simulated predictor of a chosen quality (``calibration``: a fitted point
   of ``assets/mmvap/calibrated/``, e.g. one of the MM-VAP paper's rows or the quality ladder;
   :class:`CalibratedPerception`, :mod:`haru_sim.vap.calibrated`), its noise drawn per episode
   from the env's generator. It answers "how good must perception be?" without a trained model.
 
 Closed loop (the people respond to the robot, ``haru_sim.env.response``), the offline modes
-(precomputed, oracle, va_only, calibrated) are reset on the recording from the window start to the
+(precomputed, va_only, calibrated) are reset on the recording from the window start to the
 dialogue's end, and the task reads the row of the recording frame at each frame's mapped
-recording time (see ``haru_sim.env.task.MediationTask``): the oracle then reads the
-recording's future at the mapped time, not the re-simulated future.
+recording time (see ``haru_sim.env.task.MediationTask``). The oracle is not mapped: the task
+hands it the simulated conversation (:meth:`Perception.follow`) and at the end of each control
+step it computes the rows of the frames completed in that step from the simulated
+conversation in episode time, each frame's 2 s future being what the people will do if the
+robot starts nothing more after that step's start (an utterance under way runs to its end, a
+held person resumes after their drawn gap, a prompt is answered by the response rules; the
+gaps are those the conversation will draw). It is exact as long as the robot does nothing
+more; a later prompt changes the future it saw.
 
 Latency is a FIFO of ``d = round(perception_latency_s * frame_hz)`` frames between the
 perception and the observation (:class:`DelayLine`): the row observed at frame t is the one
@@ -63,6 +79,7 @@ frames, which is what is done (the tests check that the two agree).
 from __future__ import annotations
 
 from collections import OrderedDict, deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -187,6 +204,12 @@ class Perception:
     def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray | None:
         raise NotImplementedError
 
+    def follow(self, conversation: Any) -> None:
+        """Closed loop: the task hands over the simulated conversation
+        (:class:`~haru_sim.env.response.ClosedLoopConversation`) after :meth:`reset`. The
+        modes whose rows the task maps through the clock (precomputed, va_only, calibrated)
+        ignore it; the oracle reads its future (:class:`OraclePerception`)."""
+
     def advance(self, frames_done: int, faces_visible: tuple[bool, bool]) -> None:
         """Process the frames up to ``frames_done`` (exclusive). Offline modes: nothing to do."""
 
@@ -226,17 +249,18 @@ class PrecomputedPerception(Perception):
         self._cache = _LRU()
 
     def _load(self, dialogue_id: str) -> tuple[np.ndarray, float]:
-        from haru_sim.vap.evaluate import annotation_path
+        from haru_sim.vap.evaluate import REANNOTATE_HINT, annotation_path, stale_annotation
 
         path = annotation_path(self.annotations, dialogue_id)
         if not path.is_file():
             raise RecordingError(path, f"no annotation for dialogue {dialogue_id!r} (run "
                                  "`haru-sim vap annotate` on this corpus)")
+        problem = stale_annotation(path)
+        if problem is not None and not problem.startswith("unreadable"):
+            raise ConfigError(f"{path}: stale annotation file: {problem}; {REANNOTATE_HINT} "
+                              f"(DIR = {self.annotations})", source=path)
         try:
             with np.load(path) as z:
-                missing = [k for k in ANNOTATION_KEYS if k not in z.files]
-                if missing:
-                    raise RecordingError(path, f"missing arrays {missing}; has {sorted(z.files)}")
                 rows = vap_row_block({k: z[k] for k in ANNOTATION_KEYS})
                 hz = (float(z[ANNOTATION_RATE_KEY]) if ANNOTATION_RATE_KEY in z.files
                       else DEFAULT_FRAME_HZ)
@@ -255,40 +279,118 @@ class PrecomputedPerception(Perception):
 
 
 # ---- oracle --------------------------------------------------------------------------------
-def _state_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(256, 2)`` p_now, p_future and p_bc of every one-hot state."""
+def _state_tables() -> dict[str, np.ndarray]:
+    """p_now, p_future, p_bc ``(256, 2)`` and p_silence ``(256,)`` of every one-hot state."""
     import torch
 
-    from haru_sim.vap.probabilities import p_future, p_now
+    from haru_sim.vap.probabilities import p_future, p_now, p_silence
     from haru_sim.vap.zero_shot import bc_state_mask
 
     eye = torch.eye(256, dtype=torch.float64)
-    return (p_now(eye).numpy().astype(np.float32), p_future(eye).numpy().astype(np.float32),
-            bc_state_mask(256).T.numpy().astype(np.float32))
+    return {"p_now": p_now(eye).numpy().astype(np.float32),
+            "p_future": p_future(eye).numpy().astype(np.float32),
+            "p_bc": bc_state_mask(256).T.numpy().astype(np.float32),
+            "p_silence": p_silence(eye).numpy().astype(np.float32)}
+
+
+def oracle_rows(va: np.ndarray, n: int, frame_hz: float,
+                tables: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+    """The oracle's ``(n, 9)`` rows of frames ``0 .. n - 1`` of ``va`` ``(m, 2)``: frame ``t``
+    reads its one-hot projection state from ``va[t + 1 : t + 1 + horizon]``; frames of ``va``
+    missing at the end are silence."""
+    from haru_sim.vap.codebook import ProjectionCodebook, encode_states
+
+    tables = tables if tables is not None else _state_tables()
+    cb = ProjectionCodebook(frame_hz)
+    seg = np.zeros((n + cb.horizon + 1, 2), np.float32)
+    have = min(len(seg), len(va))
+    seg[:have] = va[:have]
+    bins, _ = cb.project(seg)
+    states = encode_states(bins[:n])
+    return vap_row_block({"va_prob": seg[:n], **{k: v[states] for k, v in tables.items()}})
+
+
+def future_without_robot(conversation: Any, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """Episode-time voice activity segments ``(n, 2)`` per speaker of ``conversation`` (a
+    :class:`~haru_sim.env.response.ClosedLoopConversation`) from its start to ``t_end``,
+    assuming the robot starts no further utterance after the conversation's present
+    (``conversation.t``): what happened so far, then its rules run on (an utterance under way
+    ends, a held person resumes after the response gap, a prompt is answered) with a copy of its
+    random generator, so the copy draws the gaps, answers and stops the conversation itself
+    will draw next. When nobody is held and the robot is silent the rules have nothing to do:
+    the recording plays on from the present recording time, computed without a copy."""
+    import copy
+
+    conv = conversation
+    if t_end <= conv.t:
+        return conv.sim_segments(0), conv.sim_segments(1)
+    if conv.holding or conv.robot_speaking:
+        sim = copy.deepcopy(conv)
+        sim.advance(t_end)
+        return sim.sim_segments(0), sim.sim_segments(1)
+    # The recording from r on, shifted to episode time, up to the dialogue's end.
+    out = []
+    r0, r1 = conv.r, min(conv.r + (t_end - conv.t), conv.recording_end_s)
+    for k in (0, 1):
+        seg = conv.segments[k]
+        future = np.clip(seg[(seg[:, 1] > r0) & (seg[:, 0] < r1)], r0, r1) - r0 + conv.t
+        out.append(np.concatenate([conv.sim_segments(k), future[future[:, 1] > future[:, 0]]]))
+    return out[0], out[1]
 
 
 class OraclePerception(Perception):
+    """The true future (module docstring). Open loop the rows are computed at reset from the
+    recording. Closed loop (the task calls :meth:`follow` with the simulated conversation) it
+    is online: after each control step the rows of the frames just completed are computed from
+    the simulated conversation in episode time, each frame's future being
+    :func:`future_without_robot` at the step's end, i.e. what the people will do if the robot
+    says nothing more (it is wrong by what the robot does later: a prompt it starts changes the
+    future the oracle saw). During a hold the oracle therefore sees the silence and the held
+    person's resumption after their gap, not the recording's onset."""
+
     mode = "oracle"
 
     def __init__(self, **kw: Any):
         super().__init__(**kw)
         self._tables = _state_tables()
+        self._conversation = None
 
     def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:
-        from haru_sim.vap.codebook import ProjectionCodebook, encode_states
-
-        cb = ProjectionCodebook(self.frame_hz)
+        self.offline = True
+        self._conversation = None
         va = episode.dialogue.va_frames(self.frame_hz)
         f0, n = self.start_frame(episode), self.n_frames(episode)
         # Frames past the recording's end are silence (the conversation is over).
-        seg = np.zeros((n + cb.horizon + 1, 2), np.float32)
-        have = max(0, min(len(seg), len(va) - f0))
-        seg[:have] = va[f0:f0 + have]
-        bins, _ = cb.project(seg)
-        states = encode_states(bins[:n])
-        now, future, bc = self._tables
-        return vap_row_block({"va_prob": seg[:n], "p_now": now[states],
-                              "p_future": future[states], "p_bc": bc[states]})
+        return oracle_rows(va[f0:], n, self.frame_hz, self._tables)
+
+    def follow(self, conversation: Any) -> None:
+        """Closed loop: read the future from ``conversation`` (a fresh
+        :class:`~haru_sim.env.response.ClosedLoopConversation` at episode time 0) instead of
+        the recording; the rows are then filled as the episode advances."""
+        self._conversation = conversation
+        self.offline = False  # the task then asks for rows in episode order
+        self.rows = np.repeat(NEUTRAL_VAP_ROW[None], len(self.rows), axis=0)
+        self._fifo = DelayLine(self.delay_frames)
+        self._done = 0
+
+    def advance(self, frames_done: int, faces_visible: tuple[bool, bool]) -> None:
+        conv = self._conversation
+        stop = min(frames_done, len(self.rows))
+        if conv is None or self._done >= stop:
+            return
+        from haru_sim.dialogue.model import segments_to_frames
+        from haru_sim.vap.codebook import ProjectionCodebook
+
+        hz, first = self.frame_hz, self._done
+        m = stop - first + ProjectionCodebook(hz).horizon + 1
+        segs = future_without_robot(conv, (first + m) / hz)
+        t0 = first / hz
+        va = np.stack([segments_to_frames(s[s[:, 1] > t0] - t0, m, hz) for s in segs],
+                      axis=1).astype(np.float32)
+        rows = np.clip(oracle_rows(va, stop - first, hz, self._tables), 0.0, 1.0)
+        for j, row in enumerate(rows, start=first):
+            self.rows[j] = self._fifo.push(row)
+        self._done = stop
 
 
 # ---- voice activity only -------------------------------------------------------------------
@@ -304,6 +406,8 @@ def va_history_rows(va: np.ndarray, frame_hz: float, tau_now: float = 0.3,
         ema = lfilter([1 - a], [1, -a], va, axis=0)
         total = ema.sum(axis=1, keepdims=True)
         pairs[stem] = np.where(total > 1e-3, ema / np.maximum(total, 1e-12), 0.5)
+        if stem == "p_now":  # whoever was just talking may go on: silence once both faded
+            pairs["p_silence"] = np.prod(1.0 - np.clip(ema, 0.0, 1.0), axis=1)
     return vap_row_block(pairs)
 
 
@@ -479,9 +583,10 @@ class LivePerception(Perception):
                 faces = self._torch.roll(faces, shift, dims=1)
                 mask = np.roll(mask, shift, axis=1)
                 mask[:, :shift] = False
-            k = mask.shape[1]
-            drop = self._face_drop[:k].T if len(self._face_drop) >= k else np.zeros_like(mask)
-            self._faces, self._mask = faces, mask & ~drop
+            # Dropout is drawn per EPISODE face frame (the quality block reports it at episode
+            # time), so it is applied where a frame is shown (advance), not to the recording's
+            # frames: closed loop the frame shown at episode frame k is a mapped recording one.
+            self._faces, self._mask = faces, mask
         self.streamer.reset()
         self._fifo = DelayLine(self.delay_frames)
         self._done = 0
@@ -536,14 +641,16 @@ class LivePerception(Perception):
                     shown = (due if self.clock is None else  # the mapped recording frames
                              [self._source(k / c.face_fps, c.face_fps, n_face)[0] for k in due])
                     face = self._faces[:, shown].transpose(0, 1)
-                    pres = self._mask[:, shown].T & visible[None, :]
+                    dropped = self._face_drop[np.minimum(due, len(self._face_drop) - 1)]
+                    pres = self._mask[:, shown].T & ~dropped & visible[None, :]
                     self.last_face_present = pres[-1]
                     present = torch.from_numpy(pres)
             out = self.streamer.step(hop, torch.from_numpy(va), face, present)
             row = vap_row_block({"va_prob": out.va_probs.numpy()[None],
                                  "p_now": out.p_now.numpy()[None],
                                  "p_future": out.p_future.numpy()[None],
-                                 "p_bc": (out.vap_probs @ self._bc_mask).numpy()[None]})[0]
+                                 "p_bc": (out.vap_probs @ self._bc_mask).numpy()[None],
+                                 "p_silence": out.p_silence.numpy().reshape(1)})[0]
             np.clip(row, 0.0, 1.0, out=row)
             self.rows[t] = self._fifo.push(row)
             self._done += 1

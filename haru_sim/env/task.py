@@ -203,6 +203,8 @@ class MediationTask:
         seen = episode if conv is None else Episode(episode.dialogue, episode.start_s,
                                                     truth.n * self.dt)
         p.reset(seen, rng)
+        if conv is not None:
+            p.follow(conv)  # the oracle reads the simulated future (env/perception.py)
         if conv is not None and not p.offline:  # live: it hears the simulated conversation
             p.clock = lambda t: (lambda r, held: (r - episode.start_s, held))(*conv.clock_at(t))
             p.robot_audio = self._robot_voice

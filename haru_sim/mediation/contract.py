@@ -113,11 +113,16 @@ class ObsBlock:
 VAP_BLOCK = ObsBlock(
     "vap",
     ("va_prob_A", "va_prob_B", "p_now_A", "p_now_B", "p_future_A", "p_future_B",
-     "p_bc_A", "p_bc_B"),
-    (0.0,) * 8, (1.0,) * 8,
+     "p_bc_A", "p_bc_B", "p_silence"),
+    (0.0,) * 9, (1.0,) * 9,
     doc="perception outputs as produced perception_latency_s ago: voice activity probability, "
         "p_now / p_future (expected share of activity in projection bins 0-1 / 2-3, normalised "
-        "over the two speakers), backchannel prediction")
+        "over the two speakers), backchannel prediction, p_silence (probability that nobody "
+        "speaks in the first P_SILENCE_BINS projection bins, the next 1.2 s)")
+#: How many projection bins ``p_silence`` covers: the first three (0.2 + 0.4 + 0.6 s = 1.2 s),
+#: the fewest whose span covers a 1 s robot prompt (the scorer's ``intervention_s``): a prompt
+#: is safe when nobody starts while it runs. See haru_sim.vap.probabilities.p_silence.
+P_SILENCE_BINS = 3
 INTERACTION_BLOCK = ObsBlock(
     "interaction",
     ("speaking_share_A", "speaking_share_B", "floor_acquisitions_per_min_A",
@@ -149,8 +154,10 @@ OBS_BLOCKS: dict[str, ObsBlock] = {b.name: b for b in (VAP_BLOCK, INTERACTION_BL
 OBS_SIZE: int = sum(len(b) for b in OBS_BLOCKS.values())
 #: Every column name in flat order.
 OBS_COLUMNS: tuple[str, ...] = tuple(c for b in OBS_BLOCKS.values() for c in b.columns)
-#: What the robot perceives before its perception has produced anything.
-NEUTRAL_VAP_ROW = np.array([0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.0, 0.0], dtype=np.float32)
+#: What the robot perceives before its perception has produced anything: nobody active,
+#: nobody predicted (0.5 / 0.5), no backchannel, and no evidence of a coming silence
+#: (``p_silence`` 0: nothing perceived is no reason to think it safe to speak).
+NEUTRAL_VAP_ROW = np.array([0.0, 0.0, 0.5, 0.5, 0.5, 0.5, 0.0, 0.0, 0.0], dtype=np.float32)
 #: Interaction statistics before any frame was perceived (the first six columns).
 NEUTRAL_STATS = np.array([0.5, 0.5, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
 
@@ -249,26 +256,51 @@ class ObsView:
 
 
 # --- annotation files (precomputed perception) -------------------------------------------------
-#: Arrays of a ``<dialogue id>.npz`` annotation file, in VAP-block order (two columns each).
-ANNOTATION_KEYS: tuple[str, ...] = ("va_probs", "p_now", "p_future", "p_bc")
+#: Arrays of a ``<dialogue id>.npz`` annotation file, in VAP-block order: four ``(T, 2)`` pairs
+#: and ``p_silence (T,)``.
+ANNOTATION_KEYS: tuple[str, ...] = ("va_probs", "p_now", "p_future", "p_bc", "p_silence")
 #: Optional scalar of an annotation file: its frame rate (50 Hz when absent).
 ANNOTATION_RATE_KEY = "frame_hz"
-#: Which VAP-block pair (``<stem>_A, <stem>_B``) each annotation array holds.
-ANNOTATION_STEMS: dict[str, str] = dict(zip(ANNOTATION_KEYS, ("va_prob", "p_now", "p_future",
-                                                              "p_bc"), strict=True))
-if tuple(c for stem in ANNOTATION_STEMS.values() for c in (f"{stem}_A", f"{stem}_B")) != \
-        VAP_BLOCK.columns:
-    raise ImportError("ANNOTATION_STEMS do not spell the VAP block's columns in order")
+#: Scalar of an annotation file: the :data:`P_SILENCE_BINS` its ``p_silence`` was computed with.
+ANNOTATION_SILENCE_BINS_KEY = "p_silence_bins"
+#: The VAP-block columns each annotation array holds, in block order.
+ANNOTATION_COLUMNS: dict[str, tuple[str, ...]] = {
+    "va_probs": ("va_prob_A", "va_prob_B"), "p_now": ("p_now_A", "p_now_B"),
+    "p_future": ("p_future_A", "p_future_B"), "p_bc": ("p_bc_A", "p_bc_B"),
+    "p_silence": ("p_silence",)}
+if tuple(ANNOTATION_COLUMNS) != ANNOTATION_KEYS or tuple(
+        c for cols in ANNOTATION_COLUMNS.values() for c in cols) != VAP_BLOCK.columns:
+    raise ImportError("ANNOTATION_COLUMNS do not spell the VAP block's columns in order")
+#: The stem (column name without ``_A`` / ``_B``) of each annotation array: another name
+#: :func:`vap_row_block` accepts.
+ANNOTATION_STEMS: dict[str, str] = {k: cols[0][:-2] if len(cols) == 2 else cols[0]
+                                    for k, cols in ANNOTATION_COLUMNS.items()}
+_VAP_COLUMN_SLICES = {k: slice(VAP_BLOCK.index(cols[0]), VAP_BLOCK.index(cols[-1]) + 1)
+                      for k, cols in ANNOTATION_COLUMNS.items()}
 
 
 def vap_row_block(arrays: Mapping[str, np.ndarray]) -> np.ndarray:
-    """``(n, 8)`` float32 VAP-block rows from per-pair ``(n, 2)`` arrays keyed by annotation
-    key (``va_probs``, ...) or by stem (``va_prob``, ...), each placed by name."""
+    """``(n, 9)`` float32 VAP-block rows from per-array values keyed by annotation key
+    (``va_probs``, ..., ``p_silence``) or by stem (``va_prob``, ...): pairs ``(n, 2)``,
+    ``p_silence`` ``(n,)`` or ``(n, 1)``, each placed by name. A missing array is a
+    :class:`~haru_sim.errors.ConfigError`."""
     first = next(iter(arrays.values()))
     out = np.empty((len(first), len(VAP_BLOCK)), np.float32)
     for key, stem in ANNOTATION_STEMS.items():
-        value = arrays[key] if key in arrays else arrays[stem]
-        out[:, VAP_BLOCK.slice(stem)] = np.asarray(value, np.float32).reshape(-1, 2)
+        value = arrays[key] if key in arrays else arrays.get(stem)
+        if value is None:
+            raise ConfigError(f"VAP rows need {key!r} (or {stem!r}); got {sorted(arrays)}")
+        cols = _VAP_COLUMN_SLICES[key]
+        out[:, cols] = np.asarray(value, np.float32).reshape(-1, cols.stop - cols.start)
+    return out
+
+
+def annotation_arrays(rows: np.ndarray) -> dict[str, np.ndarray]:
+    """The inverse of :func:`vap_row_block`: ``(n, 9)`` VAP rows as the float32 arrays of an
+    annotation file, keyed by :data:`ANNOTATION_KEYS` (``p_silence`` as ``(n,)``)."""
+    rows = np.asarray(rows, np.float32).reshape(-1, len(VAP_BLOCK))
+    out = {k: rows[:, sl].copy() for k, sl in _VAP_COLUMN_SLICES.items()}
+    out["p_silence"] = out["p_silence"][:, 0]
     return out
 
 # --- reward and info --------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 
 Inputs (the contract's observation): the VA head's ``va_prob``, ``p_now`` and ``p_future``
 (each pair sums to 1; 0.5 / 0.5 means "nobody predicted"), ``p_bc`` (backchannel prediction),
+``p_silence`` (the probability that nobody speaks in the next 1.2 s),
 the interaction statistics and the input quality. The rules, in the order they are applied
 each control step (every threshold is a field of :class:`MediatorConfig`, documented in
 ``agents/mmvap.yaml``):
@@ -17,8 +18,8 @@ each control step (every threshold is a field of :class:`MediatorConfig`, docume
    dropout gives steady caution. Degraded input makes the policy conservative:
    the shift and overlap thresholds rise by ``threshold_margin * d``, the backchannel threshold
    falls by it, the "nobody will speak" bounds ``quiet_max_p_now`` / ``quiet_max_p_future``
-   tighten by it (never below 0.5), and the silences
-   required before prompting grow by ``silence_extra_s * d``.
+   tighten by it (never below 0.5), ``quiet_min_p_silence`` rises by it (never above 1),
+   and the silences required before prompting grow by ``silence_extra_s * d``.
 2. **Floor holder** (the policy's own estimate): the first person voice-active
    (``va_prob > va_threshold``) for ``hangover_s`` takes the floor. The listener takes it when
    their run lasts ``hangover_s`` while the holder is silent (a shift), or while the holder
@@ -36,8 +37,10 @@ each control step (every threshold is a field of :class:`MediatorConfig`, docume
    (before the first speech) -> the group. Balanced participation -> keep following the
    speaker.
 4. **Intervention** (mediation): in a mutual silence (nobody voice-active), when nobody is
-   predicted to speak (``max(p_now) <= quiet_max_p_now`` and ``max(p_future) <=
-   quiet_max_p_future``; 0.5 / 0.5 is a silent prediction) and no backchannel is predicted,
+   predicted to speak (``p_silence >= quiet_min_p_silence``: the model's own probability that
+   the next 1.2 s, enough for a 1 s prompt, stay silent; and ``max(p_now) <= quiet_max_p_now``
+   and ``max(p_future) <= quiet_max_p_future``, shares in which 0.5 / 0.5 is a silent
+   prediction as much as a "both") and no backchannel is predicted,
    after ``silence_s`` of silence -- or only ``dominance_silence_s`` when one person has at least
    ``dominance_share`` of the speaking time (imbalance) or, if ``dominance_acquisition_ratio`` is
    set, that many times the other's floor acquisitions (repeated dominance) -- the policy
@@ -53,9 +56,9 @@ each control step (every threshold is a field of :class:`MediatorConfig`, docume
 
 **Ablation.** With ``blank_predictions`` the policy reads ``p_now``, ``p_future`` and
 ``p_bc`` as the contract's neutral row (``NEUTRAL_VAP_ROW``: 0.5 / 0.5, no backchannel) whatever
-the perception says: what the rules alone give (``agents/mmvap_blank.yaml``). Then no shift is
-ever predicted, overlaps never move the gaze before the floor changes, no backchannel is
-announced, and every silence is "quiet".
+the perception says, and ignores ``p_silence``: what the rules alone give
+(``agents/mmvap_blank.yaml``). Then no shift is ever predicted, overlaps never move the gaze
+before the floor changes, no backchannel is announced, and every silence is "quiet".
 """
 
 from __future__ import annotations
@@ -89,6 +92,7 @@ _EPS = 1e-6  # observations are float32: 0.9 s of silence may read as 0.8999999
 # The columns read, by name (resolved once: act runs every control step).
 _VA, _P_NOW = VAP_BLOCK.slice("va_prob"), VAP_BLOCK.slice("p_now")
 _P_FUTURE, _P_BC = VAP_BLOCK.slice("p_future"), VAP_BLOCK.slice("p_bc")
+_P_SILENCE = VAP_BLOCK.index("p_silence")
 _SHARE = INTERACTION_BLOCK.slice("speaking_share")
 _ACQUISITIONS = INTERACTION_BLOCK.slice("floor_acquisitions_per_min")
 _SILENCE = INTERACTION_BLOCK.index("current_mutual_silence_s")
@@ -119,6 +123,7 @@ class MediatorConfig:
     # Mediation.
     quiet_max_p_now: float = 0.6
     quiet_max_p_future: float = 0.9
+    quiet_min_p_silence: float = 0.5
     silence_s: float = 1.2
     dominance_share: float = 0.7
     dominance_silence_s: float = 0.6
@@ -146,8 +151,8 @@ class MediatorConfig:
 
     def __post_init__(self) -> None:
         probs = ("va_threshold", "shift_threshold", "shift_release", "overlap_threshold",
-                 "bc_threshold", "quiet_max_p_now", "quiet_max_p_future", "dominance_share",
-                 "fallback_max_p")
+                 "bc_threshold", "quiet_max_p_now", "quiet_max_p_future", "quiet_min_p_silence",
+                 "dominance_share", "fallback_max_p")
         for name in probs:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
@@ -178,6 +183,7 @@ class Thresholds:
     bc: float
     quiet_max_p_now: float
     quiet_max_p_future: float
+    quiet_min_p_silence: float
     silence_s: float
     dominance_silence_s: float
 
@@ -212,6 +218,7 @@ def thresholds(cfg: MediatorConfig, d: float) -> Thresholds:
         # 0.5 / 0.5 is "nobody predicted": the bound never goes below it.
         quiet_max_p_now=max(0.5, cfg.quiet_max_p_now - m),
         quiet_max_p_future=max(0.5, cfg.quiet_max_p_future - m),
+        quiet_min_p_silence=min(1.0, cfg.quiet_min_p_silence + m),
         silence_s=cfg.silence_s + cfg.silence_extra_s * d,
         dominance_silence_s=cfg.dominance_silence_s + cfg.silence_extra_s * d,
     )
@@ -299,8 +306,10 @@ class MediatorPolicy:
         t = self.clock.tick(info)
         vap, inter = o["vap"], o["interaction"]
         va, p_now, p_future, p_bc = vap[_VA], vap[_P_NOW], vap[_P_FUTURE], vap[_P_BC]
+        p_silence = float(vap[_P_SILENCE])
         if cfg.blank_predictions:
             p_now, p_future, p_bc = _NEUTRAL_P_NOW, _NEUTRAL_P_FUTURE, _NEUTRAL_P_BC
+            p_silence = 1.0  # the rules alone: no prediction says anyone will speak
         d = degradation(cfg, o["quality"], o["robot"])
         th = thresholds(cfg, self._smoothed_degradation(t, d))
         self.last = th
@@ -345,8 +354,9 @@ class MediatorPolicy:
             lo, hi = sorted(inter[_ACQUISITIONS])
             dominant = dominant or (hi > 0 and hi >= cfg.dominance_acquisition_ratio * lo)
         needed = th.dominance_silence_s if dominant else th.silence_s
-        quiet = (p_now.max() <= th.quiet_max_p_now + _EPS and p_future.max() <= th.quiet_max_p_future + _EPS
-                 and p_bc.max() < th.bc)
+        quiet = (p_silence >= th.quiet_min_p_silence - _EPS
+                 and p_now.max() <= th.quiet_max_p_now + _EPS
+                 and p_future.max() <= th.quiet_max_p_future + _EPS and p_bc.max() < th.bc)
         spaced = (self._last_intervention is None
                   or t - self._last_intervention >= cfg.min_seconds_between_interventions)
         confident = max(p_now.max(), p_future.max()) > cfg.fallback_max_p

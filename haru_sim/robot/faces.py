@@ -27,10 +27,16 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from haru_sim.robot import face_table
+from haru_sim.robot.face_table import FaceGrid, FaceTable
 from haru_sim.robot.render import SceneRenderer, _ensure_headless_context
 from haru_sim.robot.scene import PEOPLE, HaruScene
 
@@ -187,6 +193,23 @@ class FaceRenderer:
             self._drop_hidden(self._gl)
         return self._gl
 
+    @property
+    def crop_shape(self) -> tuple[int, ...]:
+        """``(size, size)`` grayscale, ``(size, size, 3)`` RGB."""
+        return (self.size, self.size) + (() if self.grayscale else (3,))
+
+    @property
+    def render_model(self) -> mujoco.MjModel:
+        """The model this renderer draws (the scene's, with its own geom groups)."""
+        return self._model
+
+    def gl_context(self) -> mujoco.Renderer:
+        """The MuJoCo renderer, its OpenGL context made (on first use) and current."""
+        gl = self._context()
+        if getattr(gl, "_gl_context", None) is not None:
+            gl._gl_context.make_current()
+        return gl
+
     def drawn_geoms(self, person: str) -> list[str]:
         """Names of the geoms drawn for ``person``'s crops."""
         self._context()
@@ -220,11 +243,15 @@ class FaceRenderer:
         _check_person(person)
         return self.render_pair({person: (head_pose, jaw)})[person]
 
-    def render_pair(self, tracks: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+    def render_pair(self, tracks: dict[str, tuple[np.ndarray, np.ndarray]],
+                    table: FaceTable | None = None) -> dict[str, np.ndarray]:
         """Crops of one or both people over the same frames: ``{"A": (head_pose, jaw), ...}``
         with ``head_pose`` ``(n, 3)`` yaw/pitch/roll and ``jaw`` ``(n,)``.
 
-        One kinematics update per frame poses everyone; returns ``{"A": frames, ...}``.
+        One kinematics update per frame poses everyone; returns ``{"A": frames, ...}``. With
+        a render ``table`` (:class:`~haru_sim.robot.face_table.FaceTable`, of this renderer's
+        crop shape), the frames whose pose is on its grid are interpolated from it and only
+        the others are drawn.
         """
         for person in tracks:
             _check_person(person)
@@ -233,15 +260,24 @@ class FaceRenderer:
         if len(lengths) > 1:
             raise ValueError(f"the tracks have different lengths {sorted(lengths)}")
         n = lengths.pop() if lengths else 0
-        shape = (n, self.size, self.size) + (() if self.grayscale else (3,))
-        out = {p: np.empty(shape, dtype=np.uint8) for p in tracks}
-        people = [(self.scene.people[p], pose, jaw, out[p]) for p, (pose, jaw) in tracks.items()]
-        for i in range(n):
-            for person, pose, jaw, _ in people:
+        out = {p: np.empty((n,) + self.crop_shape, dtype=np.uint8) for p in tracks}
+        todo = {p: np.ones(n, dtype=bool) for p in tracks}  # frames still to draw
+        if table is not None:
+            if table.crop_shape != self.crop_shape:
+                raise ValueError(f"the face table holds crops of shape {table.crop_shape}, "
+                                 f"this renderer draws {self.crop_shape}")
+            for p, (pose, jaw) in tracks.items():
+                out[p][:], inside = table.lookup(p, pose, jaw)
+                todo[p] = ~inside
+        people = [(self.scene.people[p], pose, jaw, out[p], todo[p])
+                  for p, (pose, jaw) in tracks.items()]
+        for i in np.flatnonzero(np.any([t for *_, t in people], axis=0)) if people else ():
+            for person, pose, jaw, _, _ in people:
                 person.set_pose(yaw=pose[i, 0], pitch=pose[i, 1], roll=pose[i, 2], jaw=jaw[i])
             self._forward()
-            for person, _, _, frames in people:
-                frames[i] = self._draw(person.key)
+            for person, _, _, frames, draw in people:
+                if draw[i]:
+                    frames[i] = self._draw(person.key)
         return out
 
     def close(self) -> None:
@@ -257,6 +293,53 @@ class FaceRenderer:
 
     def __getstate__(self):
         raise TypeError("FaceRenderer holds an OpenGL context; create one in each process")
+
+
+# ------------------------------------------------------------ the cached default render table
+
+def _build_part(job: tuple[int, bool, FaceGrid, str, str]) -> str:
+    """Worker: render ``person``'s half of the default scene's table into ``folder``."""
+    size, grayscale, grid, person, folder = job
+    with FaceRenderer(size=size, grayscale=grayscale) as renderer:
+        key = face_table.table_key(renderer, grid)  # before posing anyone: the scene as made
+        table = FaceTable.build(renderer, grid, people=(person,))
+        np.save(Path(folder) / f"{person}.npy", table.frames[person])
+        return key
+
+
+def ensure_face_table(*, size: int = 64, grayscale: bool = True, grid: FaceGrid | None = None,
+                      map_fn: Callable = map, log: Callable[[str], None] | None = None) -> Path:
+    """The folder of the default scene's table for this crop size and colour mode, built into
+    the user cache if it is not there yet (the two people's halves through ``map_fn``, e.g. a
+    process pool's ``map``, so two cores build it in half the time). Safe when several
+    processes ask at once: a file lock, a temporary folder, an atomic rename."""
+    from filelock import FileLock
+
+    grid = grid or face_table.DEFAULT_GRID
+    with FaceRenderer(size=size, grayscale=grayscale) as renderer:
+        key = face_table.table_key(renderer, grid)
+        partner_yaw = {p: renderer.scene.people[p].partner_yaw for p in PEOPLE}
+    target = face_table.table_dir(key)
+    if (target / "table.json").is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(target) + ".lock"):
+        if (target / "table.json").is_file():  # another process built it while we waited
+            return target
+        for stale in target.parent.glob(f"{target.name}.tmp-*"):
+            shutil.rmtree(stale, ignore_errors=True)  # a killed build's leftovers
+        tmp = target.parent / f"{target.name}.tmp-{os.getpid()}"
+        tmp.mkdir()
+        if log is not None:
+            log(f"haru-sim: rendering the face table {target} (first use only; "
+                f"{2 * int(np.prod(grid.shape))} renders)")
+        keys = list(map_fn(_build_part, [(size, grayscale, grid, p, str(tmp)) for p in PEOPLE]))
+        if any(k != key for k in keys):
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise RuntimeError(f"face table workers rendered a different scene ({keys} != {key})")
+        face_table.write_meta(tmp, grid, partner_yaw)  # last: a folder with table.json is whole
+        os.replace(tmp, target)
+    return target
 
 
 def render_face_reference(renderer: SceneRenderer, person: str, *, size: int = 64,
@@ -288,7 +371,7 @@ def _track(head_pose, jaw) -> tuple[np.ndarray, np.ndarray]:
 
 
 def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | None = None,
-                        progress=None):
+                        table: FaceTable | None = None, progress=None):
     """25 fps face crops of both speakers of a dialogue, from its cue tracks.
 
     Reads per speaker the cue tracks ``head_pose`` and ``mouth_open`` (0..1), both at 25 fps as
@@ -298,8 +381,9 @@ def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | No
     head level / a closed mouth. Every rendered frame is present
     (the synthetic people never leave their camera's view); missing faces are a perception
     scenario applied later, not baked into the corpus. Both people are posed and drawn frame
-    by frame together (:meth:`FaceRenderer.render_pair`); ``progress(n)`` is called with the
-    number of crops rendered.
+    by frame together (:meth:`FaceRenderer.render_pair`; with a render ``table``, looked up
+    where the pose is on its grid); ``progress(n)`` is called with the number of crops
+    rendered.
 
     Returns a tuple ``(FaceStream for A, FaceStream for B)``.
     """
@@ -323,7 +407,7 @@ def render_face_streams(dialogue, *, size: int = 64, renderer: FaceRenderer | No
             pose[:, 0] += renderer.scene.people[speaker].partner_yaw
             pose[:, 1] *= -1.0
             tracks[speaker] = (pose, jaw)
-        frames = renderer.render_pair(tracks)
+        frames = renderer.render_pair(tracks, table=table)
         if progress is not None:
             progress(2 * n)
     finally:
@@ -345,6 +429,7 @@ def _resample(track, n: int, rate: float) -> np.ndarray:
 # ---------------------------------------------------------------- whole corpora, in processes
 
 _WORKER_RENDERER: FaceRenderer | None = None
+_WORKER_TABLES: dict[str, FaceTable] = {}
 
 
 def _worker_init(size: int) -> None:
@@ -352,43 +437,64 @@ def _worker_init(size: int) -> None:
     _WORKER_RENDERER = FaceRenderer(size=size)
 
 
-def _render_session(directory: str) -> str:
+def _render_session(job: tuple[str, str | None]) -> str:
     from haru_sim.dialogue.corpus import read_session, write_face_streams
 
+    directory, table_dir = job
+    table = None
+    if table_dir is not None:
+        if table_dir not in _WORKER_TABLES:
+            _WORKER_TABLES[table_dir] = FaceTable.load(table_dir)
+        table = _WORKER_TABLES[table_dir]
     dialogue = read_session(directory)
-    write_face_streams(directory, render_face_streams(dialogue, renderer=_WORKER_RENDERER))
+    write_face_streams(directory, render_face_streams(dialogue, renderer=_WORKER_RENDERER,
+                                                      table=table))
     return directory
 
 
 def render_session_faces(directories, *, size: int = 64, workers: int | None = None,
-                         progress=None) -> int:
+                         progress=None, exact: bool = False, grid: FaceGrid | None = None) -> int:
     """Render and write ``faces_A.npz`` / ``faces_B.npz`` for each session folder.
 
     Sessions are shared among ``workers`` processes (default: up to 2, one per core; start
     method "spawn", each with its own OpenGL context); each session's files are written as it
-    finishes, so a killed run keeps the finished ones. ``progress()`` is called once per
-    finished session. Returns how many sessions were rendered.
+    finishes, so a killed run keeps the finished ones. The crops come from the render table of
+    :mod:`haru_sim.robot.face_table` (built into the user cache on first use, by the same
+    workers; ``grid`` overrides its :class:`~haru_sim.robot.face_table.FaceGrid`), or with
+    ``exact=True`` are all drawn directly (slower, the same pixels as
+    :func:`render_face_reference`). ``progress()`` is called once per finished session.
+    Returns how many sessions were rendered.
     """
     import multiprocessing as mp
     import os
+    import sys
 
     directories = [str(d) for d in directories]
     workers = workers or min(2, os.cpu_count() or 1)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    if workers == 1 or len(directories) <= 1:
+    if not directories:
+        return 0
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    if workers == 1:
+        table_dir = None if exact else str(ensure_face_table(size=size, grid=grid, log=log))
         _worker_init(size)
         try:
             for d in directories:
-                _render_session(d)
+                _render_session((d, table_dir))
                 if progress is not None:
                     progress()
         finally:
             _WORKER_RENDERER.close()
         return len(directories)
-    with mp.get_context("spawn").Pool(min(workers, len(directories)), initializer=_worker_init,
+    with mp.get_context("spawn").Pool(workers, initializer=_worker_init,
                                       initargs=(size,)) as pool:
-        for _ in pool.imap_unordered(_render_session, directories):
+        table_dir = None if exact else str(ensure_face_table(size=size, grid=grid,
+                                                             map_fn=pool.map, log=log))
+        for _ in pool.imap_unordered(_render_session, [(d, table_dir) for d in directories]):
             if progress is not None:
                 progress()
         pool.close()  # let the workers exit on their own (terminate() leaks their semaphores)

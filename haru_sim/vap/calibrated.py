@@ -72,6 +72,7 @@ from haru_sim.errors import ConfigError
 from haru_sim.vap.codebook import DEFAULT_FRAME_RATE, ProjectionCodebook, as_binary_va
 from haru_sim.vap.events import EventConfig, Events, extract_events
 from haru_sim.vap.metrics import EventResult, evaluate, tune_threshold
+from haru_sim.vap.probabilities import SILENCE_BINS
 from haru_sim.vap.zero_shot import EVENT_SCORE, EventScores
 
 #: Where the fitted points ship.
@@ -275,9 +276,11 @@ def states_from_bins(probs: np.ndarray) -> np.ndarray:
 
 
 def frame_scores_from_bins(probs: np.ndarray) -> dict[str, np.ndarray]:
-    """``{"p_now", "p_future", "p_bc"}`` ``(T, 2)`` of the product distribution, computed from the
-    bin marginals directly (equal to :func:`haru_sim.vap.zero_shot.frame_scores` of
-    :func:`states_from_bins`, without the 256 states)."""
+    """``{"p_now", "p_future", "p_bc"}`` ``(T, 2)`` and ``"p_silence"`` ``(T,)`` of the product
+    distribution, computed from the bin marginals directly (equal to
+    :func:`haru_sim.vap.zero_shot.frame_scores` of :func:`states_from_bins`, without the 256
+    states): bins are independent given the frame, so P(nobody in the first ``SILENCE_BINS``
+    bins) is the product of their ``1 - p``."""
     def share(bins: tuple[int, int]) -> np.ndarray:
         out = np.zeros((len(probs), 2))
         pa = probs[:, 0, list(bins)]
@@ -296,7 +299,9 @@ def frame_scores_from_bins(probs: np.ndarray) -> dict[str, np.ndarray]:
 
     near_any = 1.0 - (1.0 - probs[:, :, 0]) * (1.0 - probs[:, :, 1])
     far_none = (1.0 - probs[:, :, 2]) * (1.0 - probs[:, :, 3])
-    return {"p_now": share((0, 1)), "p_future": share((2, 3)), "p_bc": near_any * far_none}
+    silent = np.prod(1.0 - probs[:, :, :SILENCE_BINS], axis=(1, 2))
+    return {"p_now": share((0, 1)), "p_future": share((2, 3)), "p_bc": near_any * far_none,
+            "p_silence": silent}
 
 
 def calibrated_outputs(va: np.ndarray, model: NoiseModel, rng: np.random.Generator, *,

@@ -12,7 +12,8 @@
   with the same recipe (``train.train_variants``), run through exactly the same code.
 * ``annotate(model, dialogues, out_dir)``: one ``<id>.npz`` per dialogue with the per-frame
   outputs the environment reads; dialogues already written are skipped (resumable, each file
-  written atomically).
+  written atomically) unless their file is stale (:func:`stale_annotation`: written before
+  ``p_silence`` joined the contract, or with another ``P_SILENCE_BINS``), which is rewritten.
 
 Blocks: a dialogue longer than ``block_seconds`` is run in blocks, each preceded by
 ``context_frames`` of left context whose outputs are discarded. With a context at least the
@@ -32,7 +33,12 @@ import numpy as np
 import torch
 
 from haru_sim.dialogue.model import Dialogue
-from haru_sim.mediation.contract import ANNOTATION_KEYS, ANNOTATION_RATE_KEY
+from haru_sim.mediation.contract import (
+    ANNOTATION_KEYS,
+    ANNOTATION_RATE_KEY,
+    ANNOTATION_SILENCE_BINS_KEY,
+    P_SILENCE_BINS,
+)
 from haru_sim.vap.data import ChunkConfig, load_window
 from haru_sim.vap.events import EventConfig, extract_events
 from haru_sim.vap.metrics import EventResult, EventTable, evaluate_events
@@ -40,7 +46,8 @@ from haru_sim.vap.model import MMVAP, MMVAPConfig
 from haru_sim.vap.zero_shot import EventScores, concat_scores, frame_scores, zero_shot_scores
 
 __all__ = ["VARIANT_ROWS", "variant_of", "row_name", "model_outputs", "split_scores",
-           "evaluate_model", "evaluate_models", "annotate", "AnnotateReport", "annotation_path"]
+           "evaluate_model", "evaluate_models", "annotate", "AnnotateReport", "annotation_path",
+           "stale_annotation", "REANNOTATE_HINT"]
 
 # Row names of the results table, in the order the table shows them.
 VARIANT_ROWS: dict[str, str] = {"va": "VA history only", "audio": "audio only",
@@ -161,6 +168,31 @@ def annotation_path(out_dir: str | Path, dialogue_id: str) -> Path:
     return Path(out_dir) / (re.sub(r"[^A-Za-z0-9._@-]", "_", dialogue_id) + ".npz")
 
 
+#: How to bring a stale or missing annotation folder up to date.
+REANNOTATE_HINT = ("re-annotate: `haru-sim vap annotate --corpus CORPUS --model MODEL --out DIR` "
+                   "rewrites stale files (add --overwrite to redo every file)")
+
+
+def stale_annotation(path: str | Path) -> str | None:
+    """Why the annotation file ``path`` cannot be read as today's contract (a missing array, a
+    ``p_silence`` of another ``P_SILENCE_BINS``), or None when it is current. An unreadable
+    file is stale too."""
+    try:
+        with np.load(path) as z:
+            missing = [k for k in ANNOTATION_KEYS if k not in z.files]
+            if missing:
+                return (f"missing arrays {missing} (written before they joined the "
+                        f"observation contract); has {sorted(z.files)}")
+            if ANNOTATION_SILENCE_BINS_KEY in z.files:
+                bins = int(z[ANNOTATION_SILENCE_BINS_KEY])
+                if bins != P_SILENCE_BINS:
+                    return (f"p_silence covers {bins} projection bins, the contract "
+                            f"{P_SILENCE_BINS}")
+    except (OSError, ValueError, EOFError) as exc:
+        return f"unreadable ({exc})"
+    return None
+
+
 def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *,
              include_vap: bool = False, overwrite: bool = False, block_seconds: float = 120.0,
              progress: bool = False) -> AnnotateReport:
@@ -170,8 +202,10 @@ def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *
     ``ANNOTATION_KEYS`` (:mod:`haru_sim.mediation.contract`): ``va_probs (T, 2)``,
     ``p_now (T, 2)``, ``p_future (T, 2)``, ``p_bc (T, 2)`` (the per-frame event probabilities
     the zero-shot events read: S/H from ``p_now``, S-pred/S-L/overlap from ``p_future``, BC-pred
-    from ``p_bc``), ``vap_probs (T, 256)`` when ``include_vap``; scalars ``frame_hz``
-    (``ANNOTATION_RATE_KEY``) and ``variant``. An existing file is skipped unless ``overwrite``: files are written to a
+    from ``p_bc``), ``p_silence (T,)`` (:func:`haru_sim.vap.probabilities.p_silence`), ``vap_probs (T, 256)``
+    when ``include_vap``; scalars ``p_silence_bins`` (``ANNOTATION_SILENCE_BINS_KEY``), ``frame_hz``
+    (``ANNOTATION_RATE_KEY``) and ``variant``. An existing file is skipped unless ``overwrite`` or
+    it is stale (:func:`stale_annotation`): files are written to a
     temporary name and renamed, so an existing file is always complete.
     """
     from tqdm import tqdm
@@ -181,7 +215,7 @@ def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *
     report = AnnotateReport()
     for d in tqdm(dialogues, desc="annotate", unit="dialogue", disable=not progress, leave=False):
         path = annotation_path(out, d.id)
-        if path.exists() and not overwrite:
+        if path.exists() and not overwrite and stale_annotation(path) is None:
             report.skipped.append(path)
             continue
         outputs = model_outputs(model, d, block_seconds=block_seconds)
@@ -189,6 +223,7 @@ def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *
         per_frame = {"va_probs": outputs["va_probs"], **scores}
         arrays = {k: np.asarray(per_frame[k], np.float32) for k in ANNOTATION_KEYS}
         arrays[ANNOTATION_RATE_KEY] = np.float64(model.config.frame_hz)
+        arrays[ANNOTATION_SILENCE_BINS_KEY] = np.int64(P_SILENCE_BINS)
         arrays["variant"] = np.array(variant_of(model.config))
         if include_vap:
             arrays["vap_probs"] = outputs["vap_probs"]

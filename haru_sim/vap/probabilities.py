@@ -8,6 +8,11 @@ bits 4-7, bin 0 the least significant of each).
   per state, each speaker's share of the active bins among bins 0-1 (now) or 2-3 (future),
   ``0.5 / 0.5`` for a state silent in those bins, then the expectation over states. The two
   speakers' values sum to 1. ``scale_with_bins=True`` weights bins by their duration.
+- :func:`p_silence`: the probability that nobody speaks in the first ``n_bins`` bins (default
+  :data:`SILENCE_BINS` = 3, the next 1.2 s): the mass of the states silent for both speakers
+  there. Unlike ``p_now`` / ``p_future``, whose 0.5 / 0.5 means "nobody" as much as "both", it
+  says "nobody will speak". Three bins because their 1.2 s are the fewest that cover a 1 s
+  robot prompt (the scorer's ``intervention_s``): the question a mediator asks before speaking.
 - :func:`bin_activity`: the marginal probability that each speaker is active in each bin.
 - :func:`dialog_state_probs`: the probability of each dialog state of the first bin, in
   :class:`~haru_sim.vap.codebook.DialogState` order (A only, silence, both, B only).
@@ -20,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from haru_sim.mediation.contract import P_SILENCE_BINS
 from haru_sim.vap.codebook import (
     DEFAULT_BIN_TIMES,
     IGNORE_INDEX,
@@ -30,6 +36,8 @@ from haru_sim.vap.codebook import (
 
 NOW_BINS: tuple[int, ...] = (0, 1)
 FUTURE_BINS: tuple[int, ...] = (2, 3)
+#: Bins ``p_silence`` covers (the observation contract's ``P_SILENCE_BINS``).
+SILENCE_BINS: int = P_SILENCE_BINS
 
 
 def n_bins_of(n_states: int) -> int:
@@ -93,6 +101,26 @@ def p_now(dist: torch.Tensor, *, logits: bool = False, scale_with_bins: bool = F
 def p_future(dist: torch.Tensor, *, logits: bool = False, scale_with_bins: bool = False) -> torch.Tensor:
     """``(..., 2)``: the same over bins 2-3 (0.6-2.0 s ahead)."""
     return next_speaker_share(dist, FUTURE_BINS, logits=logits, scale_with_bins=scale_with_bins)
+
+
+def silence_state_mask(n_states: int = 256, n_bins: int = SILENCE_BINS) -> torch.Tensor:
+    """``(n_states,)`` bool: the states in which neither speaker is active in bins
+    ``0 .. n_bins - 1`` (bits ``0 .. n_bins - 1`` of A and of B all zero)."""
+    total = n_bins_of(n_states)
+    if not 1 <= n_bins <= total:
+        raise ValueError(f"p_silence covers 1..{total} bins, got {n_bins}")
+    low = (1 << n_bins) - 1  # the first n_bins bits of one speaker
+    states = torch.arange(n_states)
+    return ((states & low) == 0) & (((states >> total) & low) == 0)
+
+
+def p_silence(dist: torch.Tensor, *, logits: bool = False, n_bins: int = SILENCE_BINS
+              ) -> torch.Tensor:
+    """``(...)``: P(nobody speaks in projection bins ``0 .. n_bins - 1``), the summed mass of
+    :func:`silence_state_mask`. With the default 3 bins at 50 Hz: the next 1.2 s."""
+    probs = as_probs(dist, logits)
+    mask = silence_state_mask(probs.shape[-1], n_bins).to(probs.dtype)
+    return probs @ mask
 
 
 def first_bin_groups(n_states: int = 256) -> torch.Tensor:

@@ -39,13 +39,15 @@ __all__ = ["FrameOutput", "StreamingMMVAP", "face_frames_due", "stream_offline"]
 @dataclass
 class FrameOutput:
     """Outputs for one model frame. ``va_probs (2,)`` P(A, B active now); ``vap_probs (256,)``;
-    ``p_now (2,)`` and ``p_future (2,)`` (each sums to 1); ``frame`` the model frame index."""
+    ``p_now (2,)`` and ``p_future (2,)`` (each sums to 1); ``p_silence ()`` P(nobody speaks in
+    the next ``SILENCE_BINS`` bins); ``frame`` the model frame index."""
 
     frame: int
     va_probs: Tensor
     vap_probs: Tensor
     p_now: Tensor
     p_future: Tensor
+    p_silence: Tensor
 
 
 def face_frames_due(frame: int, frame_hz: float, face_fps: float) -> range:
@@ -220,11 +222,12 @@ class StreamingMMVAP:
             m.face_fusion.push_face(emb, pres[:, 0], self.frame, self._face_cache)
 
     def _frame_output(self, va_logits: Tensor, vap_logits: Tensor) -> FrameOutput:
-        from haru_sim.vap.probabilities import p_future, p_now
+        from haru_sim.vap.probabilities import p_future, p_now, p_silence
 
         probs = vap_logits.softmax(-1)
         return FrameOutput(frame=self.frame - 1, va_probs=va_logits.sigmoid(), vap_probs=probs,
-                           p_now=p_now(probs), p_future=p_future(probs))
+                           p_now=p_now(probs), p_future=p_future(probs),
+                           p_silence=p_silence(probs))
 
 
 def stream_offline(streamer: StreamingMMVAP, audio: Tensor | None = None,

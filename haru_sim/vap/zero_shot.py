@@ -34,7 +34,7 @@ import torch
 
 from haru_sim.vap.codebook import decode_states
 from haru_sim.vap.events import EVENT_NAMES, EventRegion, Events
-from haru_sim.vap.probabilities import as_probs, n_bins_of, p_future, p_now
+from haru_sim.vap.probabilities import as_probs, n_bins_of, p_future, p_now, p_silence
 
 # Which per-frame score each event reads (see the module table).
 EVENT_SCORE: dict[str, str] = {
@@ -95,13 +95,16 @@ def p_bc(dist: torch.Tensor, *, logits: bool = False, require_other_far: bool = 
 def frame_scores(
     dist: torch.Tensor | np.ndarray, *, logits: bool = False
 ) -> dict[str, np.ndarray]:
-    """``{"p_now", "p_future", "p_bc"}`` each ``(n_frames, 2)`` float64 from ``(n_frames, 256)``."""
+    """``{"p_now", "p_future", "p_bc"}`` each ``(n_frames, 2)`` and ``"p_silence"``
+    ``(n_frames,)`` (:func:`haru_sim.vap.probabilities.p_silence`), float64, from
+    ``(n_frames, 256)``."""
     probs = as_probs(torch.as_tensor(dist), logits)
     with torch.no_grad():
         return {
             "p_now": p_now(probs).double().cpu().numpy(),
             "p_future": p_future(probs).double().cpu().numpy(),
             "p_bc": p_bc(probs).double().cpu().numpy(),
+            "p_silence": p_silence(probs).double().cpu().numpy(),
         }
 
 

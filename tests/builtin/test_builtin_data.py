@@ -70,7 +70,10 @@ def test_gym_make_builds_once_under_a_lock_and_the_build_is_deterministic(tmp_pa
     assert resolve_builtin("builtin:tiny/annotations") == root / "annotations"
     assert resolve_path("builtin:tiny") == root
 
-    # A second build from nothing (another cache) writes the same bytes.
+    # A second build from nothing (another cache) writes the same bytes. It shares the first
+    # cache's face render table (the table's own build is tested in tests/robot).
+    (second / "faces").parent.mkdir(parents=True)
+    (second / "faces").symlink_to(first / "faces", target_is_directory=True)
     again = subprocess.run([sys.executable, "-c", SCRIPT], text=True, capture_output=True,
                            env={**os.environ, "HARU_SIM_CACHE": str(second), "MUJOCO_GL": "egl"},
                            timeout=600)
@@ -81,7 +84,7 @@ def test_gym_make_builds_once_under_a_lock_and_the_build_is_deterministic(tmp_pa
 
 def test_cache_location_names_and_leftovers(tmp_path, monkeypatch):
     monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path))
-    assert corpus_dir("synth_small") == tmp_path / "corpora" / "synth_small-v1"
+    assert corpus_dir("synth_small") == tmp_path / "corpora" / "synth_small-v2"
     with pytest.raises(ConfigError, match="unknown built-in corpus builtin:nope; valid: builtin:synth_small"):
         resolve_builtin("builtin:nope/annotations")
     monkeypatch.delenv("HARU_SIM_CACHE")
@@ -97,9 +100,9 @@ def test_a_failed_build_leaves_nothing_half_written(tmp_path, monkeypatch):
     monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path))
     # A recipe the synthesiser rejects: the child fails, nothing is left at the target.
     monkeypatch.setitem(builtin_data.BUILTIN, "bad", BuiltinCorpus(minutes=-1.0, dialogue_minutes=0.1))
-    stale = tmp_path / "corpora" / "bad-v1.tmp-1"
+    stale = tmp_path / "corpora" / f"bad-v{BuiltinCorpus.version}.tmp-1"
     stale.mkdir(parents=True)
     with pytest.raises(ConfigError, match="building the built-in corpus builtin:bad failed"):
         resolve_builtin("builtin:bad")
     assert not corpus_dir("bad").exists() and not stale.exists()
-    assert not list((tmp_path / "corpora").glob("bad-v1.tmp-*"))
+    assert not list((tmp_path / "corpora").glob("bad-v*.tmp-*"))

@@ -104,6 +104,7 @@ def write_fake_annotations(corpus: Corpus, out: Path, frame_hz: float = 50.0) ->
         np.savez(out / f"{d.id}.npz", va_probs=np.clip(va * 0.9 + 0.05, 0, 1).astype(np.float32),
                  p_now=np.concatenate([p, 1 - p], 1), p_future=np.concatenate([1 - p, p], 1),
                  p_bc=rng.uniform(0, 0.3, (t, 2)).astype(np.float32), frame_hz=np.float64(frame_hz),
+                 p_silence=rng.uniform(0, 1, t).astype(np.float32),
                  variant=np.array("audio_face"))
     return out
 

@@ -76,13 +76,13 @@ def test_gym_make_and_layout(make_env, tiny_corpus, tiny_annotations):
     env = gym.make(ENV_ID, corpus=str(tiny_corpus.root), annotations=str(tiny_annotations),
                    episode_seconds=EPISODE_S)
     obs, info = env.reset(seed=0)
-    assert obs.shape == (30,) and obs.dtype == np.float32
+    assert obs.shape == (31,) and obs.dtype == np.float32
     assert env.action_space == gym.spaces.MultiDiscrete([3, 3])
     assert env.spec.max_episode_steps is None
     d = make_env(obs_mode="dict")
     dobs, _ = d.reset(seed=0)
     assert list(dobs) == ["vap", "interaction", "quality", "robot"]
-    assert [v.shape[0] for v in dobs.values()] == [8, 8, 5, 9]
+    assert [v.shape[0] for v in dobs.values()] == [9, 8, 5, 9]
     np.testing.assert_array_equal(np.concatenate(list(dobs.values())), obs)
 
 

@@ -42,6 +42,9 @@ CASES: tuple[tuple[str, str, dict, str, bool], ...] = (
 def observation_stream(seed: int = 4, steps: int = STEPS) -> list[np.ndarray]:
     """Flat observations in the contract's column order, deterministic given ``seed``."""
     rng = np.random.default_rng(seed)
+    # p_silence joined the contract later: its own generator leaves every other value as it was
+    # (so the policies that do not read it act as recorded before).
+    silence_rng = np.random.default_rng(seed + 1)
     out: list[np.ndarray] = []
     silence = 0.0
     acq = np.array([0.0, 0.0])
@@ -79,7 +82,11 @@ def observation_stream(seed: int = 4, steps: int = STEPS) -> list[np.ndarray]:
             faces_now = faces & (rng.random(2) < 0.95)
             joints = rng.uniform(-1, 1, 4)
             target = np.eye(3)[int(rng.integers(0, 3))]
+            # Silences the model is less sure someone ends look quieter (some below 0.5).
+            p_silence = (2.0 * (0.85 - conf) + 0.2 if state == "silence" else 0.05)
+            p_silence = float(np.clip(p_silence + silence_rng.normal(0, 0.1), 0, 1))
             values = {"current_mutual_silence_s": silence, "overlaps_per_min": rng.uniform(0, 3),
+                      "p_silence": p_silence,
                       "seconds_since_last_intervention": since, "robot_speaking": robot_speaking,
                       "perception_latency_s": latency, "base_yaw": joints[0],
                       "neck_tilt": joints[1], "pupil_horizontal": joints[2],

@@ -16,7 +16,7 @@ from haru_sim.policies import (
     make_policy,
     preset_names,
 )
-from haru_sim.policies.mediator import MediatorConfig
+from haru_sim.policies.mediator import MediatorConfig, thresholds
 from haru_sim.policies.reactive import ReactiveConfig
 
 DT = 0.05
@@ -24,8 +24,13 @@ DT = 0.05
 
 def obs(va=(0.0, 0.0), p_now=(0.5, 0.5), p_future=(0.5, 0.5), p_bc=(0.0, 0.0),
         share=(0.5, 0.5), silence=0.0, robot_speaking=0.0, faces=(1.0, 1.0),
-        snr_db=(60.0, 60.0), latency=0.0, gaze_on=(0.0, 0.0)) -> dict[str, np.ndarray]:
-    values = {"current_mutual_silence_s": silence, "overlaps_per_min": 0.0,
+        snr_db=(60.0, 60.0), latency=0.0, gaze_on=(0.0, 0.0),
+        p_silence=None) -> dict[str, np.ndarray]:
+    """One observation by column name; ``p_silence`` defaults to 1 when nobody is voice-active
+    (a silent prediction) and 0 otherwise."""
+    if p_silence is None:
+        p_silence = float(max(va) < 0.5)
+    values = {"current_mutual_silence_s": silence, "overlaps_per_min": 0.0, "p_silence": p_silence,
               "seconds_since_last_intervention": 60.0, "robot_speaking": robot_speaking,
               "perception_latency_s": latency, "gaze_target_group": 1.0}
     for s, who in enumerate(SPEAKERS):
@@ -264,6 +269,34 @@ def test_quiet_bounds_for_p_now_and_p_future():
     assert prompts("mmvap", p_future=(0.8, 0.2)) and not prompts("oracle", p_future=(0.8, 0.2))
     assert not prompts("mmvap", p_now=(0.7, 0.3)) and not prompts("oracle", p_now=(0.7, 0.3))
     assert prompts("mmvap") and prompts("oracle")
+
+
+def test_mediator_silence_rule_reads_p_silence():
+    # p_now / p_future at 0.5 / 0.5 say "nobody" as much as "both": p_silence decides.
+    def first_prompt(p_silence, **cfg):
+        p = MediatorPolicy(MediatorConfig(orient_lead_s=0.0, **cfg))
+        p.reset(0)
+        t = _speaking_a(p)
+        a = run(p, [(obs(silence=k * DT, p_silence=p_silence), 1) for k in range(60)], t0=t)
+        hits = np.flatnonzero(a[:, 1] > 0)
+        return int(hits[0]) if len(hits) else None
+
+    assert MediatorConfig().quiet_min_p_silence == 0.5  # agents/mmvap.yaml's default too
+    assert first_prompt(0.5) == 24 and first_prompt(0.9) == 24  # silence_s 1.2 s
+    assert first_prompt(0.45) is None  # someone is more likely than not to speak within 1.2 s
+    assert first_prompt(0.45, quiet_min_p_silence=0.4) == 24
+    # The ablation ignores it, as it ignores the other predictions.
+    assert first_prompt(0.0, blank_predictions=True) == 24
+    assert make_policy("mmvap").config.quiet_min_p_silence == 0.5
+
+
+def test_degraded_input_raises_the_p_silence_bound():
+    cfg = MediatorConfig(quiet_min_p_silence=0.9, threshold_margin=0.15)
+    assert thresholds(cfg, 0.0).quiet_min_p_silence == pytest.approx(0.9)
+    assert thresholds(cfg, 0.5).quiet_min_p_silence == pytest.approx(0.975)
+    assert thresholds(cfg, 1.0).quiet_min_p_silence == 1.0  # never above 1
+    with pytest.raises(ConfigError, match="quiet_min_p_silence"):
+        MediatorConfig(quiet_min_p_silence=1.5)
 
 
 def test_mediator_dominance_prompts_sooner():

@@ -11,7 +11,14 @@ from haru_sim.dialogue.corpus import Corpus
 pytestmark = pytest.mark.render
 
 
-def test_corpus_synth_with_faces_writes_face_streams_and_resumes(tmp_path, capsys):
+def test_corpus_synth_with_faces_writes_face_streams_and_resumes(tmp_path, capsys, monkeypatch):
+    from haru_sim.robot import face_table
+
+    # A small render table (quick to build; the default one is tested in test_face_table.py),
+    # in a cache of this test's own.
+    monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(face_table, "DEFAULT_GRID", face_table.FaceGrid(
+        yaw=(-0.7, 0.0, 0.7), pitch=(-0.2, 0.0, 0.2), roll=(-0.1, 0.1), jaw=(0.0, 0.5, 1.0)))
     out = tmp_path / "corpus"
     assert main(["corpus", "synth", "--out", str(out), "--minutes", "0.4", "--dialogue-minutes",
                  "0.2", "--seed", "3", "--faces", "--face-size", "24", "--workers", "1"]) == 0

@@ -66,9 +66,15 @@ def test_only_the_persons_view_is_drawn():
     faces.close()
 
 
-def test_corpus_faces_in_two_processes_match_one(tmp_path):
+@pytest.mark.parametrize("exact", [True, False])
+def test_corpus_faces_in_two_processes_match_one(tmp_path, monkeypatch, exact):
     from haru_sim.dialogue.corpus import read_session, write_session
     from haru_sim.dialogue.model import CueTrack, Dialogue, DialogueMeta
+    from haru_sim.robot.face_table import FaceGrid, FaceTable
+
+    # The render table of a small grid (quick to build), in a cache of this test's own.
+    monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path / "cache"))
+    grid = FaceGrid(yaw=(-0.2, 0.0, 0.2), pitch=(-0.1, 0.0), roll=(-0.05, 0.05), jaw=(0.0, 1.0))
 
     dirs = []
     for k in range(2):
@@ -80,11 +86,15 @@ def test_corpus_faces_in_two_processes_match_one(tmp_path):
                            {"head_pose": CueTrack("head_pose", 25, pose, ("yaw", "pitch", "roll"))}))
         dirs.append(write_session(d, tmp_path / f"s{k}"))
     done = []
-    assert render_session_faces(dirs, size=24, workers=2, progress=lambda: done.append(1)) == 2
+    assert render_session_faces(dirs, size=24, workers=2, progress=lambda: done.append(1),
+                                exact=exact, grid=grid) == 2
     assert len(done) == 2
+    tables = [p for p in (tmp_path / "cache" / "faces").glob("table-*") if p.is_dir()]
+    assert len(tables) == (0 if exact else 1)
+    table = None if exact else FaceTable.load(tables[0])
     for directory in dirs:
         dialogue = read_session(directory)
-        expected = render_face_streams(dialogue, size=24)
+        expected = render_face_streams(dialogue, size=24, table=table)
         for got, want in zip(dialogue.faces, expected, strict=True):
             np.testing.assert_array_equal(got.frames, want.frames)
             assert got.frames.shape == (12, 24, 24) and got.present.all()

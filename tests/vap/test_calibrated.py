@@ -86,7 +86,7 @@ def test_fast_scores_equal_the_256_state_path(calls):
     probs = C.bin_probabilities(va, model, draw)
     fast = C.frame_scores_from_bins(probs)
     ref = frame_scores(torch.from_numpy(C.states_from_bins(probs)))
-    for key in ("p_now", "p_future", "p_bc"):
+    for key in ("p_now", "p_future", "p_bc", "p_silence"):
         np.testing.assert_allclose(fast[key], ref[key], atol=1e-6)
     # The pooled region scores match the project's zero-shot code too.
     per_frame = {k: v for k, v in ref.items()}

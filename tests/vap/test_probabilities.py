@@ -13,7 +13,9 @@ from haru_sim.vap.probabilities import (
     first_bin_groups,
     p_future,
     p_now,
+    p_silence,
     semantic_loss,
+    silence_state_mask,
 )
 
 
@@ -50,6 +52,53 @@ def test_scale_with_bins_weights_by_duration():
     # A active in bin 0 (0.2 s), B in bin 1 (0.4 s): 1 + 32.
     torch.testing.assert_close(p_now(one_hot(33)), torch.tensor([[0.5, 0.5]]))
     torch.testing.assert_close(p_now(one_hot(33), scale_with_bins=True), torch.tensor([[1 / 3, 2 / 3]]))
+
+
+def brute_force_p_silence(dist: torch.Tensor, n_bins: int) -> torch.Tensor:
+    """Sum over the 256 states, decoding each one by hand (no bit tricks shared with the code)."""
+    out = torch.zeros(dist.shape[:-1], dtype=dist.dtype)
+    for state in range(256):
+        a_bins = [(state // 2**b) % 2 for b in range(4)]
+        b_bins = [(state // 2 ** (4 + b)) % 2 for b in range(4)]
+        if not any(a_bins[:n_bins]) and not any(b_bins[:n_bins]):
+            out += dist[..., state]
+    return out
+
+
+def test_p_silence_of_known_states():
+    # 0 = everyone silent; 8 = A in bin 3 only (1.2-2 s: after the default 3 bins); 128 = B in
+    # bin 3 only; 4 = A in bin 2 (0.6-1.2 s); 1 = A in bin 0; 64 = B in bin 2; 255 = both always.
+    dist = one_hot(0, 8, 128, 136, 4, 1, 64, 255)
+    torch.testing.assert_close(p_silence(dist), torch.tensor([1.0, 1, 1, 1, 0, 0, 0, 0]))
+    # Two bins (the next 0.6 s): A in bin 2 no longer counts.
+    torch.testing.assert_close(p_silence(one_hot(4, 64, 2), n_bins=2), torch.tensor([1.0, 1, 0]))
+    assert int(silence_state_mask().sum()) == 4  # only bit 3 of A and of B is free
+    assert int(silence_state_mask(n_bins=4).sum()) == 1
+
+
+def test_p_silence_matches_a_brute_force_sum_over_the_256_states():
+    g = torch.Generator().manual_seed(0)
+    dist = torch.softmax(3 * torch.randn(6, 5, 256, generator=g, dtype=torch.float64), -1)
+    for n_bins in (1, 2, 3, 4):
+        torch.testing.assert_close(p_silence(dist, n_bins=n_bins), brute_force_p_silence(dist, n_bins))
+    logits = dist.log()
+    torch.testing.assert_close(p_silence(logits, logits=True), brute_force_p_silence(dist, 3))
+    assert p_silence(dist).dtype == torch.float64 and p_silence(dist).shape == (6, 5)
+    with pytest.raises(ValueError, match="bins"):
+        p_silence(dist, n_bins=5)
+
+
+def test_p_silence_of_true_futures():
+    # A speaks 0-1 s, then silence; at 50 Hz frame t's projection starts at t + 1.
+    va = np.zeros((400, 2), np.float32)
+    va[:50, 0] = 1
+    labels = labels_from_va(va)
+    dist = torch.zeros(len(labels), 256)
+    valid = labels != IGNORE_INDEX
+    dist[torch.from_numpy(valid), torch.from_numpy(labels[valid])] = 1
+    silent = p_silence(dist)[torch.from_numpy(valid)]
+    # Frames 0-44: A active in bin 0 (frames t+1..t+10, at least 5 of them active) -> 0.
+    assert torch.all(silent[:45] == 0) and torch.all(silent[45:] == 1)
 
 
 def test_bin_activity_marginals():

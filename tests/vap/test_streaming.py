@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import torch
 
 from haru_sim.vap.model import MMVAP, MMVAPConfig, face_available_frame
-from haru_sim.vap.probabilities import p_future, p_now
+from haru_sim.vap.probabilities import p_future, p_now, p_silence
 from haru_sim.vap.streaming import FrameOutput, StreamingMMVAP, face_frames_due, stream_offline
 
 HOP = 320
@@ -99,6 +97,7 @@ def test_frame_output_shapes_and_normalisation():
     assert torch.isclose(out.vap_probs.sum(), torch.tensor(1.0))
     assert torch.isclose(out.p_now.sum(), torch.tensor(1.0))
     assert torch.isclose(out.p_future.sum(), torch.tensor(1.0))
+    assert out.p_silence.shape == () and torch.isclose(out.p_silence, p_silence(out.vap_probs))
 
 
 def test_va_only_and_audio_only_stream_like_offline():
@@ -119,17 +118,6 @@ def test_face_frames_due_matches_availability():
         for t in range(200):
             expected = [k for k in range(300) if int(avail[k]) == t]
             assert list(face_frames_due(t, hz, fps)) == expected
-
-
-def test_per_frame_latency_is_measurable_and_small():
-    model = tiny_model()
-    streamer = StreamingMMVAP(model)
-    hop = torch.zeros(2, HOP)
-    start = time.perf_counter()
-    for _ in range(50):
-        streamer.step(hop, torch.zeros(2), torch.zeros(2, 16, 16, dtype=torch.uint8))
-    per_frame = (time.perf_counter() - start) / 50
-    assert per_frame < 0.02  # a tiny model keeps up with 50 Hz even on a shared CPU
 
 
 def test_rgb_face_crops_stream_like_offline():

@@ -127,6 +127,16 @@ def agent_names(text: str, option: str) -> list[str]:
     return agents
 
 
+def add_window_options(p: argparse.ArgumentParser) -> None:
+    """``--windows`` and ``--max-windows`` (see haru_sim.evaluation.windows)."""
+    p.add_argument("--windows", default="disjoint", choices=("disjoint", "drawn"),
+                   help="disjoint (default): each dialogue tiled into windows that do not "
+                        "overlap, every seed on each; drawn: the env draws each seed's window "
+                        "(may overlap; the earlier releases' episodes)")
+    p.add_argument("--max-windows", type=positive_int, default=None,
+                   help="only the first N disjoint windows of each dialogue")
+
+
 def _common(p: argparse.ArgumentParser, out_default: str, split: str = "test") -> None:
     p.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
     p.add_argument("--corpus", default=None,
@@ -139,6 +149,7 @@ def _common(p: argparse.ArgumentParser, out_default: str, split: str = "test") -
                    help="local process pool (default) or Ray tasks (pip install 'haru-sim[ray]')")
     p.add_argument("--max-dialogues", type=positive_int, default=None,
                    help="only the first N dialogues (a positive integer)")
+    add_window_options(p)
     p.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
                    help="environment parameter override (repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -194,7 +205,7 @@ def _evaluate(args: argparse.Namespace) -> int:
                       seeds=seeds, out_dir=args.out, workers=args.workers,
                       overrides=parse_sets(args.sets), max_dialogues=args.max_dialogues,
                       baseline=args.baseline, progress=not args.no_progress,
-                      engine=args.engine)
+                      engine=args.engine, windows=args.windows, max_windows=args.max_windows)
     print(result.markdown())
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0
@@ -215,7 +226,8 @@ def _sweep(args: argparse.Namespace) -> int:
         mediator_thresholds=_floats(args.mediator_thresholds, "--mediator-thresholds"),
         mediator_param=args.mediator_param,
         latencies=latencies if latencies is not None else sw.LATENCIES,
-        max_dialogues=args.max_dialogues, progress=not args.no_progress, engine=args.engine)
+        max_dialogues=args.max_dialogues, progress=not args.no_progress, engine=args.engine,
+        windows=args.windows, max_windows=args.max_windows)
     for row in result.tradeoff:
         print(f"{row['agent']:>10} {row['param']}={row['threshold']:<5g} "
               f"latency={_f(row['intervention_latency_s'])} inappropriate={_f(row['inappropriate_rate'])} "

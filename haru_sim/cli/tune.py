@@ -21,7 +21,14 @@ import argparse
 import shlex
 import sys
 
-from haru_sim.cli.evaluate import _f, _ints, one_agent, parse_sets, positive_int
+from haru_sim.cli.evaluate import (
+    _f,
+    _ints,
+    add_window_options,
+    one_agent,
+    parse_sets,
+    positive_int,
+)
 from haru_sim.errors import ConfigError
 
 
@@ -73,6 +80,7 @@ def register(subparsers) -> None:
                    help="local process pool (default) or Ray tasks")
     t.add_argument("--max-dialogues", type=positive_int, default=None,
                    help="only the first N dialogues of the split")
+    add_window_options(t)
     t.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
                    help="environment parameter override (repeatable)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -92,7 +100,8 @@ def _tune(args: argparse.Namespace) -> int:
                   space=parse_space(args.space) or None, write=args.write,
                   workers=args.workers, overrides=parse_sets(args.sets),
                   max_dialogues=args.max_dialogues, progress=not args.no_progress,
-                  engine=args.engine, command=command)
+                  engine=args.engine, command=command, windows=args.windows,
+                  max_windows=args.max_windows)
     for t in result.trials:
         params = " ".join(f"{k}={v}" for k, v in t.params.items())
         metrics = " ".join(f"{k}={_f(v)}" + (f" ({t.counts[k][0]:g}/{t.counts[k][1]:g})"

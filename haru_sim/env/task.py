@@ -125,7 +125,7 @@ def window_truth(episode: Episode, n_steps: int, control_hz: float,
     va = d.window(episode.start_s, episode.start_s + episode.duration_s).va_frames(control_hz)
     out = np.zeros((n_steps, 2), np.float32)
     out[:min(n_steps, len(va))] = va[:n_steps]
-    return GroundTruth(out, control_hz, scoring)
+    return GroundTruth(out, control_hz, scoring, history=history_va(episode, control_hz))
 
 
 def recording_truth(episode: Episode, n_steps: int, control_hz: float,
@@ -138,7 +138,12 @@ def recording_truth(episode: Episode, n_steps: int, control_hz: float,
     m = len(va) + n_steps
     out = np.zeros((m, 2), np.float32)
     out[:len(va)] = va[:m]
-    return GroundTruth(out, control_hz, scoring)
+    return GroundTruth(out, control_hz, scoring, history=history_va(episode, control_hz))
+
+
+def history_va(episode: Episode, control_hz: float) -> np.ndarray:
+    """The recording's voice activity before the window (the scorer's speech so far)."""
+    return episode.dialogue.window(0.0, episode.start_s).va_frames(control_hz)
 
 
 @dataclass(slots=True)
@@ -473,7 +478,8 @@ class MediationTask:
         if conv is None:
             return EpisodeTimeline(va=self.truth.va, gaze=self._gaze.copy(),
                                    interventions=list(self.interventions),
-                                   frame_rate=rate, head_travel=self._head_travel)
+                                   frame_rate=rate, head_travel=self._head_travel,
+                                   history_va=self.truth.history)
         r0 = self.episode.start_s
         record = ClosedLoopRecord(
             recording_va=self.truth.va, events=list(conv.events),
@@ -481,7 +487,8 @@ class MediationTask:
             skips=[(s.t, s.r0 - r0, s.r1 - r0, s.reason, s.speaker) for s in conv.skips])
         return EpisodeTimeline(va=conv.va_frames(rate, self.n), gaze=self._gaze.copy(),
                                interventions=list(self.interventions), frame_rate=rate,
-                               head_travel=self._head_travel, closed_loop=record)
+                               head_travel=self._head_travel, closed_loop=record,
+                               history_va=self.truth.history)
 
     def scores(self, timeline: EpisodeTimeline | None = None) -> EpisodeScores:
         timeline = timeline or self.timeline()

@@ -1,6 +1,6 @@
 """Evaluate agents on every dialogue of a corpus split with several seeds, resumably.
 
-:func:`evaluate` expands (agent, dialogue, seed) into
+:func:`evaluate` expands (agent, dialogue, window, seed) into
 :class:`~haru_sim.evaluation.spec.EpisodeSpec` and hands them to :func:`run_specs`, which
 resolves each once (:mod:`haru_sim.evaluation.spec`) and appends one JSON line per finished
 episode to ``results.jsonl`` as it finishes (:mod:`haru_sim.evaluation.results`). A killed run
@@ -31,6 +31,7 @@ from haru_sim.evaluation.report import MetricRow, summarize, title_of, to_markdo
 from haru_sim.evaluation.results import ResultsWriter, read_results, repair_tail
 from haru_sim.evaluation.runner import dialogue_ids, run_episode
 from haru_sim.evaluation.spec import EpisodeSpec, ResolvedSpec, SpecResolver
+from haru_sim.evaluation.windows import Windows, check_mode, plan_windows
 
 RESULTS = "results.jsonl"
 #: The agent the differences are paired against when none is named (if it is evaluated).
@@ -206,11 +207,15 @@ class EvaluationResult:
 def build_specs(agents: Sequence[str], dialogues: Sequence[str], seeds: Sequence[int], *,
                 preset: str = "default", corpus: str | None = None, split: str = "test",
                 overrides: dict[str, Any] | None = None, tag: str = "",
-                agent_params: dict[str, Any] | None = None) -> list[EpisodeSpec]:
+                agent_params: dict[str, Any] | None = None,
+                windows: Windows | None = None) -> list[EpisodeSpec]:
+    """Every (agent, dialogue, window, seed). ``windows``: each dialogue's window starts
+    (:func:`~haru_sim.evaluation.windows.plan_windows`; None: one window drawn per seed)."""
     return [EpisodeSpec(agent=a, dialogue_id=d, seed=int(s), preset=preset, corpus=corpus,
                         split=split, env_overrides=dict(overrides or {}),
-                        agent_params=dict(agent_params or {}), tag=tag)
-            for a in agents for d in dialogues for s in seeds]
+                        agent_params=dict(agent_params or {}), tag=tag, start_s=w)
+            for a in agents for d in dialogues
+            for w in ((windows or {}).get(d) or [None]) for s in seeds]
 
 
 def select_dialogues(dialogues: Sequence[str] | None, max_dialogues: int | None, *,
@@ -232,11 +237,15 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
              overrides: dict[str, Any] | None = None, max_dialogues: int | None = None,
              baseline: str | None = None, progress: bool = True, n_boot: int = 2000,
              episode_fn: EpisodeFn = run_episode, dialogues: Sequence[str] | None = None,
-             engine: str | Engine | None = None) -> EvaluationResult:
-    """Run every agent on every dialogue of ``split`` with every seed; write the results and
-    the tables under ``out_dir``. ``overrides`` are environment parameters (``--set``).
+             engine: str | Engine | None = None, windows: str = "disjoint",
+             max_windows: int | None = None) -> EvaluationResult:
+    """Run every agent on every window of every dialogue of ``split`` with every seed; write
+    the results and the tables under ``out_dir``. ``overrides`` are environment parameters
+    (``--set``). ``windows``: "disjoint" (each dialogue tiled into windows that do not
+    overlap, every seed on each) or "drawn" (see :mod:`haru_sim.evaluation.windows`).
     ``baseline`` is the agent the differences are paired against; it must be one of
     ``agents`` (None: ``reactive`` when it is evaluated, else no differences)."""
+    check_mode(windows)
     if not agents:
         raise ConfigError("no agents given", field="agents")
     seeds = check_seeds(seeds)
@@ -253,13 +262,16 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     dialogues = select_dialogues(dialogues, max_dialogues, preset=preset, corpus=corpus,
                                  split=split, overrides=overrides)
     out = Path(out_dir)
+    plan = plan_windows(dialogues, windows, preset=preset, corpus=corpus, split=split,
+                        overrides=overrides, max_windows=max_windows)
     specs = resolver.all(build_specs(agents, dialogues, seeds, preset=preset, corpus=corpus,
-                                     split=split, overrides=overrides))
+                                     split=split, overrides=overrides, windows=plan))
     records = run_specs(specs, out / RESULTS, workers=workers, progress=progress,
                         episode_fn=episode_fn, desc="evaluate", engine=engine)
     rows = summarize(records, names, baseline=baseline, n_boot=n_boot)
     meta = {"preset": preset, "corpus": corpus, "split": split, "seeds": list(seeds),
-            "agents": names, "dialogues": len(dialogues), "overrides": overrides or {},
+            "agents": names, "dialogues": len(dialogues), "windows": windows,
+            "episodes_per_agent": len(specs) // len(names), "overrides": overrides or {},
             "baseline": baseline,
             "response": sorted({str(r.get("response", "open_loop")) for r in records})}
     paths = write_tables(rows, out, baseline, meta)

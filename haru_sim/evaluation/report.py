@@ -51,6 +51,9 @@ class MetricRow:
     diff_low: float | None = None
     diff_high: float | None = None
     n_paired: int = 0
+    #: ratio metrics: the pooled numerator and denominator (sums over every episode)
+    numerator: float | None = None
+    denominator: float | None = None
 
 
 def per_dialogue(records: Iterable[dict], agent: str, metric: str) -> dict[str, Any]:
@@ -92,6 +95,9 @@ def summarize(records: Sequence[dict], agents: Sequence[str] | None = None,
             lo, hi = metric_spec(metric).bounds
             row = MetricRow(agent, metric, est.n, est.value, _clip(est.low, lo, hi),
                             _clip(est.high, lo, hi))
+            if ratio:
+                row.numerator = float(sum(p[0] for p in vals.values()))
+                row.denominator = float(sum(p[1] for p in vals.values()))
             if agent != baseline and any(r["agent"] == baseline for r in records):
                 base = per_dialogue(records, baseline, metric)
                 diff: Estimate = (paired_ratio_difference(vals, base, n_boot=n_boot, seed=seed)
@@ -120,6 +126,13 @@ def _ci(value: float | None, low: float | None, high: float | None, signed: bool
     return f"{v} [{low:.3f}, {high:.3f}]"
 
 
+def _counts(r: MetricRow) -> str:
+    """`` (11/27)``: a ratio's pooled numerator and denominator ("" for other metrics)."""
+    if r.numerator is None or r.denominator is None:
+        return ""
+    return f" ({r.numerator:g}/{r.denominator:g})"
+
+
 def to_markdown(rows: Sequence[MetricRow], baseline: str = "reactive", title: str | None = None) -> str:
     """One table: a row per metric, per agent "mean [95 % CI]" and, for agents other than the
     baseline, "difference vs baseline [95 % CI]"."""
@@ -140,7 +153,7 @@ def to_markdown(rows: Sequence[MetricRow], baseline: str = "reactive", title: st
         cells = [m]
         for a in agents:
             r = cell.get((a, m))
-            cells.append("-" if r is None else _ci(r.mean, r.low, r.high))
+            cells.append("-" if r is None else _ci(r.mean, r.low, r.high) + _counts(r))
             if has_base and a != baseline:
                 cells.append("-" if r is None else _ci(r.diff, r.diff_low, r.diff_high, signed=True))
         lines.append("| " + " | ".join(cells) + " |")
@@ -149,7 +162,8 @@ def to_markdown(rows: Sequence[MetricRow], baseline: str = "reactive", title: st
               if m.kind == "ratio" and m.name in metrics]
     lines += ["", f"Means over dialogues (n = {n}) with 95 % cluster BCa bootstrap intervals "
               "(haru_sim/evaluation/bootstrap.py; none with fewer than 3; ends clipped to the "
-              "values a metric can take); "
+              "values a metric can take; a ratio's pooled numerator/denominator in "
+              "parentheses); "
               f"differences are paired per dialogue against {baseline}."]
     if ratios:
         lines[-1] += f" Ratios ({'; '.join(ratios)}) are pooled over episodes."
@@ -190,6 +204,10 @@ def title_of(meta: dict[str, Any]) -> str:
         parts.append(" + ".join(m.replace("_", " ") for m in modes))
     if meta.get("dialogues") is not None:
         parts.append(f"{meta['dialogues']} dialogues")
+    if meta.get("windows"):
+        parts.append(f"{meta['windows']} windows")
+    if meta.get("episodes_per_agent"):
+        parts.append(f"{meta['episodes_per_agent']} episodes per agent")
     if meta.get("seeds"):
         parts.append("seeds " + ",".join(str(s) for s in meta["seeds"]))
     if meta.get("overrides"):

@@ -74,7 +74,8 @@ class EpisodeRunner:
     ``spec`` is an :class:`EpisodeSpec` (resolved here) or a :class:`ResolvedSpec`; ``policy``
     a ready :class:`~haru_sim.policies.base.Policy` that replaces the spec's agent (it runs
     with the environment as the spec gives it, without a preset's ``env:`` block).
-    ``start_s`` fixes the window start in the recording (None: drawn by the env from the seed).
+    ``start_s`` fixes the window start in the recording (None: the spec's ``start_s``; if
+    that is None too, drawn by the env from the seed).
     """
 
     def __init__(self, spec: EpisodeSpec | ResolvedSpec, *, policy: Policy | None = None,
@@ -84,6 +85,8 @@ class EpisodeRunner:
         self.name = self.spec.agent.name
         self.env = make_env(self.spec)
         self._t0 = time.perf_counter()
+        if start_s is None:
+            start_s = self.spec.spec.start_s
         try:
             options = {} if start_s is None else {"start_s": float(start_s)}
             self.obs, self.info = self.env.reset(seed=self.spec.seed, options=options)
@@ -144,7 +147,8 @@ class EpisodeRunner:
         """The JSON-ready record the evaluation writes for this episode."""
         spec = self.spec.spec
         return {"key": self.spec.key, "agent": self.name, "dialogue_id": spec.dialogue_id,
-                "seed": spec.seed, "tag": spec.tag, "agent_params": spec.agent_params,
+                "seed": spec.seed, "start_s": self.episode.start_s, "tag": spec.tag,
+                "agent_params": spec.agent_params,
                 "env_overrides": spec.env_overrides, "steps": self.steps,
                 # closed_loop (the people respond to the robot) or open_loop
                 "response": self.env.unwrapped.config.response,

@@ -54,6 +54,9 @@ class EpisodeSpec:
     env_overrides: dict[str, Any] = field(default_factory=dict)
     agent_params: dict[str, Any] = field(default_factory=dict)
     tag: str = ""  # a label for sweep points; "" in plain evaluations
+    #: Where the window starts in the dialogue (seconds); None: drawn by the env from the
+    #: seed (see haru_sim.evaluation.windows).
+    start_s: float | None = None
 
     def resolve(self, policy: Policy | None = None) -> ResolvedSpec:
         return resolve(self, policy=policy)
@@ -112,8 +115,10 @@ class ResolvedSpec:
 
     @property
     def label(self) -> str:
-        """Who ran on what, for messages: ``mmvap on tiny-0 (seed 0)``."""
-        return f"{self.agent.name} on {self.spec.dialogue_id} (seed {self.spec.seed})"
+        """Who ran on what, for messages: ``mmvap on tiny-0 (seed 0)``, ``... (seed 0, from
+        60 s)`` when the spec fixes the window."""
+        where = "" if self.spec.start_s is None else f", from {self.spec.start_s:g} s"
+        return f"{self.agent.name} on {self.spec.dialogue_id} (seed {self.spec.seed}{where})"
 
 
 def env_kwargs(spec: EpisodeSpec, agent_env: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -200,6 +205,8 @@ def _key(spec: EpisodeSpec, agent: ResolvedAgent) -> str:
     config = asdict(agent.config) if dataclasses.is_dataclass(agent.config) else None
     ident = {**asdict(spec), "agent_policy": agent.policy or agent.name, "agent_config": config,
              "agent_env": agent.env_block, "policy_code": agent.code_hash}
+    if spec.start_s is None:  # a drawn window: the key of the releases before start_s
+        del ident["start_s"]
     blob = json.dumps(ident, sort_keys=True, default=str)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 

@@ -42,6 +42,8 @@ from haru_sim.evaluation.evaluate import (
 )
 from haru_sim.evaluation.runner import run_episode
 from haru_sim.evaluation.spec import SpecResolver
+from haru_sim.evaluation.windows import plan_windows
+from haru_sim.mediation.scoring import metric as metric_spec
 
 REACTIVE_THRESHOLDS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 MEDIATOR_THRESHOLDS: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
@@ -82,11 +84,19 @@ def tradeoff_point(records: Sequence[dict]) -> dict[str, Any]:
 
 def latency_point(records: Sequence[dict]) -> dict[str, Any]:
     s = [r["scores"] for r in records]
-    shifts = sum(x["shifts"] for x in s)
-    quick = sum((x["shift_within_quick"] or 0.0) * x["shifts"] for x in s)
+    quick, moved = pooled(s, "shift_within_quick")
     return {"episodes": len(s), "gaze_correctness": _mean([x["gaze_correctness"] for x in s]),
             "shift_latency_median_s": _median([x["shift_latency_median_s"] for x in s]),
-            "shift_within_quick": quick / shifts if shifts else None}
+            "shift_within_quick": quick / moved if moved else None,
+            "quick_shifts": quick, "moved_shifts": moved,
+            "unmoved_shifts": sum(x.get("unmoved_shifts", 0) for x in s)}
+
+
+def pooled(scores: Sequence[dict], name: str) -> tuple[float, float]:
+    """A ratio metric's numerator and denominator summed over episodes' scores."""
+    spec = metric_spec(name)
+    parts = [spec.parts(x) for x in scores if spec.denominator in x]
+    return float(sum(p[0] for p in parts)), float(sum(p[1] for p in parts))
 
 
 def _mediator_params(agent: str, param: str, threshold: float,
@@ -110,7 +120,7 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
           latencies: Sequence[float] = LATENCIES, max_dialogues: int | None = None,
           progress: bool = True, episode_fn: EpisodeFn = run_episode,
           dialogues: Sequence[str] | None = None, engine: str | Engine | None = None,
-          ) -> SweepResult:
+          windows: str = "disjoint", max_windows: int | None = None) -> SweepResult:
     overrides = dict(overrides or {})
     if "perception_latency_s" in overrides and latencies:
         raise ConfigError("perception_latency_s is swept; do not --set it")
@@ -126,7 +136,9 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
                      mediator_thresholds[0] if mediator_thresholds else 1.0, resolver)
     dialogues = select_dialogues(dialogues, max_dialogues, preset=preset, corpus=corpus,
                                  split=split, overrides=overrides)
-    common = {"preset": preset, "corpus": corpus, "split": split}
+    plan = plan_windows(dialogues, windows, preset=preset, corpus=corpus, split=split,
+                        overrides=overrides, max_windows=max_windows)
+    common = {"preset": preset, "corpus": corpus, "split": split, "windows": plan}
     groups: list[tuple[str, str, str, float, list]] = []  # (curve, agent, param, value, specs)
     for th in reactive_thresholds:
         groups.append(("tradeoff", reactive, "silence_threshold_s", th, build_specs(

@@ -61,6 +61,7 @@ from haru_sim.evaluation.report import per_dialogue
 from haru_sim.evaluation.runner import run_episode
 from haru_sim.evaluation.spec import SpecResolver
 from haru_sim.evaluation.sweep import write_rows_csv
+from haru_sim.evaluation.windows import plan_windows
 from haru_sim.mediation.scoring import METRIC_NAMES
 from haru_sim.mediation.scoring import metric as metric_spec
 
@@ -305,7 +306,8 @@ def tune(agent: str, preset: str = "default", corpus: str | None = None,
          overrides: dict[str, Any] | None = None, max_dialogues: int | None = None,
          progress: bool = True, episode_fn: EpisodeFn = run_episode,
          dialogues: Sequence[str] | None = None, engine: str | Engine | None = None,
-         command: str | None = None) -> TuneResult:
+         command: str | None = None, windows: str = "disjoint",
+         max_windows: int | None = None) -> TuneResult:
     """Grid-search ``agent``'s parameters on ``split`` (never "test"); write the trials and the
     tuned preset (``write``, default ``out_dir/<agent>_tuned.yaml``). See the module doc."""
     split = check_split(split, corpus)
@@ -325,6 +327,8 @@ def tune(agent: str, preset: str = "default", corpus: str | None = None,
     overrides = dict(overrides or {})
     dialogues = select_dialogues(dialogues, max_dialogues, preset=preset, corpus=corpus,
                                  split=split, overrides=overrides)
+    plan = plan_windows(dialogues, windows, preset=preset, corpus=corpus, split=split,
+                        overrides=overrides, max_windows=max_windows)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     trials_path = out / TRIALS
@@ -335,7 +339,8 @@ def tune(agent: str, preset: str = "default", corpus: str | None = None,
                                   "mediation_recall", "interventions", "opportunities"]))
     for i, params in enumerate(trials_params):
         specs = build_specs([agent], dialogues, seeds, preset=preset, corpus=corpus,
-                            split=split, overrides=overrides, tag="tune", agent_params=params)
+                            split=split, overrides=overrides, tag="tune", agent_params=params,
+                            windows=plan)
         records = run_specs(resolver.all(specs), out / RESULTS, workers=workers,
                             progress=progress, episode_fn=episode_fn,
                             desc=f"trial {i + 1}/{len(trials_params)}", engine=engine)
@@ -363,7 +368,8 @@ def tune(agent: str, preset: str = "default", corpus: str | None = None,
         "best_metrics": None if best is None else best.metrics,
         # numerator and denominator of each ratio of the best trial, over its episodes
         "best_counts": None if best is None else best.counts,
-        "episodes_per_trial": len(dialogues) * len(seeds),
+        "windows": windows, "max_windows": max_windows,
+        "episodes_per_trial": sum(len(w) for w in plan.values()) * len(seeds),
     }
     paths = {"results": out / RESULTS, "trials": trials_path, "trials_csv": out / "trials.csv"}
     preset_path = None

@@ -19,9 +19,15 @@ reward and the video's colours all call it. The definitions (see docs/scoring.md
   gaze is on an expected person (looking at the group or elsewhere is not on anybody).
 - **Shift gaze latency**: for each floor transfer, the time from the new holder's onset to the
   gaze arriving on them; negative means it arrived before the onset (anticipation). A gaze
-  already on them at the start of the anticipation window counts as arriving at that start.
-  If the gaze never reaches them before the next transfer, the shift has no latency and counts
-  as not within 300 ms. Reported: the median and the share within ``quick_shift_s`` (300 ms).
+  that is already on them when the anticipation window opens and stays on them up to the
+  onset never moved for the shift: it is an *unmoved* shift, counted apart
+  (``unmoved_shifts``), with no latency, and is left out of the share within 300 ms (a gaze
+  that never leaves one person would otherwise score half the shifts as anticipated). One
+  that was on them at the window's start but left before the onset arrives when it returns.
+  If the
+  gaze never reaches them before the next transfer, the shift has no latency and counts as
+  not within 300 ms. Reported: the median over the moved shifts and the share of the moved
+  shifts (``moved_shifts = shifts - unmoved_shifts``) within ``quick_shift_s`` (300 ms).
 - **False gaze shifts per minute**: the gaze moved onto a person who does not hold the floor
   then and does not take it within ``false_shift_horizon_s`` (2 s).
 - **Interventions** last ``intervention_s``. *Inappropriate*: started while someone speaks (the
@@ -29,9 +35,12 @@ reward and the video's colours all call it. The definitions (see docs/scoring.md
   collision: the robot cut into a pause that was a hold, or into the gap before a shift).
   *Opportunities*: a mutual silence that lasts at least ``opportunity_silence_s``, or a mutual
   silence of at least ``dominance_gap_s`` while one person has had at least
-  ``dominance_share`` of the speech in the last ``dominance_window_s``. *Appropriate*: not
+  ``dominance_share`` of the speech in the last ``dominance_window_s``. Both count the
+  recording's speech before the window too (``GroundTruth.history``), so a window that starts
+  mid-dialogue does not make its first pause a dominance opportunity. *Appropriate*: not
   inappropriate, started inside an opportunity's silence, addressed to the less talkative
-  person (speech so far; for a dominance opportunity, the non-dominant one). *Missed
+  person (speech so far since the dialogue's start; for a dominance opportunity, the
+  non-dominant one). *Missed
   opportunity*: one in which no appropriate intervention started. *Intervention latency*: from
   the silence's start to the robot's onset, for appropriate interventions.
 
@@ -144,6 +153,8 @@ class EpisodeTimeline:
         frame_rate: frames per second of ``va`` and ``gaze``.
         head_travel: total absolute motion of the robot's joints in radians (metres for slides
             are not included), or None if unknown.
+        history_va: ``(h, 2)`` the recording's voice activity before the window (see
+            :class:`GroundTruth`), or None: the opportunities then see no speech before it.
     """
 
     va: np.ndarray
@@ -152,6 +163,7 @@ class EpisodeTimeline:
     frame_rate: float = 20.0
     head_travel: float | None = None
     closed_loop: ClosedLoopRecord | None = None
+    history_va: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.va = np.asarray(self.va) > 0.5
@@ -184,14 +196,22 @@ class GroundTruth:
     video read the conversation: the voice activity ``va`` ``(n, 2)`` (bool) and, derived once
     on first use, its onsets, the floor holder, the backchannel frames, the expected gaze and
     the mediation opportunities. Frame ``i`` covers ``[i / frame_rate, (i + 1) / frame_rate)``.
+
+    ``history`` ``(h, 2)``: the recording's voice activity before frame 0 (the dialogue from
+    its start to the window's), at the same rate. The opportunities read it: a dominance share
+    and "the less talkative person" count the speech before the window too, so a window that
+    starts in the middle of a dialogue does not see everyone as silent so far. Nothing else
+    reads it (the floor, onsets and gaze are the window's).
     """
 
-    def __init__(self, va: np.ndarray, frame_rate: float, config: ScoringConfig | None = None):
+    def __init__(self, va: np.ndarray, frame_rate: float, config: ScoringConfig | None = None,
+                 *, history: np.ndarray | None = None):
         self.va = np.asarray(va) > 0.5
         if self.va.ndim != 2 or self.va.shape[1] != 2:
             raise ConfigError(f"va must be (n, 2), got {self.va.shape}")
         self.frame_rate = float(frame_rate)
         self.config = config or ScoringConfig()
+        self.history = _history(history)
 
     @property
     def n(self) -> int:
@@ -234,7 +254,17 @@ class GroundTruth:
 
     @cached_property
     def opportunities(self) -> list[Opportunity]:
-        return opportunities(self.va, self.frame_rate, self.config)
+        return opportunities(self.va, self.frame_rate, self.config, history=self.history)
+
+
+def _history(history: np.ndarray | None) -> np.ndarray:
+    """The frames before the window as ``(h, 2)`` bool (none: ``(0, 2)``)."""
+    if history is None:
+        return np.zeros((0, 2), dtype=bool)
+    h = np.asarray(history) > 0.5
+    if h.ndim != 2 or h.shape[1] != 2:
+        raise ConfigError(f"history must be (h, 2), got {h.shape}")
+    return h
 
 
 # --- the judge ----------------------------------------------------------------------------------
@@ -449,8 +479,12 @@ METRICS: tuple[MetricSpec, ...] = (
                value_range=(-math.inf, math.inf),
                description="median time from a new floor holder's onset to the gaze arriving "
                            "on them (negative: before the onset)"),
-    MetricSpec("shift_within_quick", "ratio", "quick_shifts", "shifts", True, "share",
-               "floor transfers the gaze reached within quick_shift_s of the onset"),
+    MetricSpec("shift_within_quick", "ratio", "quick_shifts", "moved_shifts", True, "share",
+               "floor transfers the gaze moved for and reached within quick_shift_s of the "
+               "onset"),
+    MetricSpec("unmoved_share", "ratio", "unmoved_shifts", "shifts", None, "share",
+               "floor transfers the gaze was already on the new holder for, from the "
+               "anticipation window's start to the onset (no latency: not anticipation)"),
     MetricSpec("false_gaze_shifts_per_min", "mean", higher_is_better=False, unit="1/min",
                description="gaze arrivals on someone who neither holds nor soon takes the "
                            "floor"),
@@ -482,7 +516,13 @@ METRICS: tuple[MetricSpec, ...] = (
     MetricSpec("shifts", "count", unit="count", description="floor transfers (not the first "
                                                               "speech)"),
     MetricSpec("quick_shifts", "count", higher_is_better=True, unit="count",
-               description="floor transfers the gaze reached within quick_shift_s"),
+               description="floor transfers the gaze moved for and reached within "
+                           "quick_shift_s"),
+    MetricSpec("moved_shifts", "count", unit="count",
+               description="floor transfers the gaze was not already on the new holder for"),
+    MetricSpec("unmoved_shifts", "count", unit="count",
+               description="floor transfers the gaze stayed on the new holder for throughout "
+                           "the anticipation window (reported apart, no latency)"),
     MetricSpec("duration_s", "mean", unit="s", description="episode length"),
     # Closed loop (0, or the recording's balance, open loop); see docs/scoring.md.
     MetricSpec("pre_empted_onsets", "count", higher_is_better=False, unit="count",
@@ -542,6 +582,9 @@ class EpisodeScores:
     shift_latency_median_s: float | None
     shift_within_quick: float | None
     quick_shifts: int
+    moved_shifts: int
+    unmoved_shifts: int
+    unmoved_share: float | None
     false_gaze_shifts_per_min: float
     interventions: int
     inappropriate: int
@@ -612,30 +655,40 @@ def _anticipation_windows(va: np.ndarray, frame_rate: float, cfg: ScoringConfig)
     return out
 
 
-def opportunities(va: np.ndarray, frame_rate: float, config: ScoringConfig | None = None) -> list[Opportunity]:
-    """Mediation opportunities in a recording's voice activity."""
+def opportunities(va: np.ndarray, frame_rate: float, config: ScoringConfig | None = None, *,
+                  history: np.ndarray | None = None) -> list[Opportunity]:
+    """Mediation opportunities in a recording's voice activity (times from ``va``'s frame 0).
+
+    ``history``: the voice activity before frame 0 (see :class:`GroundTruth`); the speech so
+    far and the dominance window count it. A silence must start inside ``va`` (at frame 0
+    only if the history's last frame has speech) and end inside it: one running into the
+    window from before, or out of it at the end, has no known start or end."""
     cfg = config or ScoringConfig()
-    va = np.asarray(va) > 0.5
-    silent = ~va.any(axis=1)
-    spoken = np.cumsum(va, axis=0)  # frames of speech so far, per speaker
+    past = _history(history)
+    h = len(past)
+    full = np.concatenate([past, np.asarray(va) > 0.5])
+    silent = ~full.any(axis=1)
+    spoken = np.cumsum(full, axis=0)  # frames of speech so far, per speaker
     window = int(round(cfg.dominance_window_s * frame_rate))
     found = []
     for s, e in ipus(silent):
-        if s == 0 or e == len(va):
-            continue  # before the first or after the last speech: not a silence inside talk
+        if s == 0 or s < h or e == len(full):
+            # Before the first speech, begun before the window, or after the last speech:
+            # not a silence inside talk whose start and end the episode holds.
+            continue
         length = (e - s) / frame_rate
+        start, end = (s - h) / frame_rate, (e - h) / frame_rate
         so_far = spoken[s - 1]
         quieter = int(np.argmin(so_far)) if so_far[0] != so_far[1] else 0
         if length >= cfg.opportunity_silence_s:
-            found.append(Opportunity(s / frame_rate, e / frame_rate, "long_silence", quieter))
+            found.append(Opportunity(start, end, "long_silence", quieter))
             continue
         if length >= cfg.dominance_gap_s:
             lo = max(0, s - window)
             recent = spoken[s - 1] - (spoken[lo - 1] if lo > 0 else 0)
             total = recent.sum()
             if total > 0 and recent.max() / total >= cfg.dominance_share:
-                found.append(Opportunity(s / frame_rate, e / frame_rate, "dominance",
-                                         int(np.argmin(recent))))
+                found.append(Opportunity(start, end, "dominance", int(np.argmin(recent))))
     return found
 
 
@@ -647,7 +700,7 @@ def score_episode(timeline: EpisodeTimeline, config: ScoringConfig | None = None
     closed loop, the same for ``timeline.closed_loop.recording_va``."""
     cfg = config or ScoringConfig()
     if truth is None:
-        truth = GroundTruth(timeline.va, timeline.frame_rate, cfg)
+        truth = GroundTruth(timeline.va, timeline.frame_rate, cfg, history=timeline.history_va)
     elif (truth.va.shape != timeline.va.shape or truth.frame_rate != timeline.frame_rate
           or truth.config != cfg):
         raise ConfigError("score_episode: the ground truth given is not the timeline's")
@@ -667,14 +720,22 @@ def score_episode(timeline: EpisodeTimeline, config: ScoringConfig | None = None
     # Shift gaze latency.
     windows = _anticipation_windows(truth.va, rate, cfg)
     latencies: list[float | None] = []
+    unmoved = 0
     for k, (start, onset, to) in enumerate(windows):
+        if onset > start and (gaze[start:onset] == to).all():
+            unmoved += 1  # already there and stayed: the gaze did not move for this shift
+            latencies.append(None)
+            continue
         end = windows[k + 1][1] if k + 1 < len(windows) else n
+        if gaze[start] == to:  # there at the start, left before the onset: count its return
+            start += int(np.flatnonzero(gaze[start:onset] != to)[0])
         on = np.flatnonzero(gaze[start:end] == to)
         latencies.append(None if len(on) == 0 else (start + int(on[0]) - onset) / rate)
     found = [x for x in latencies if x is not None]
     median_latency = float(np.median(found)) if found else None
     quick_shifts = sum(1 for x in found if x <= cfg.quick_shift_s)
-    quick = (quick_shifts / len(latencies)) if latencies else None
+    moved = len(latencies) - unmoved
+    quick = (quick_shifts / moved) if moved else None
 
     # False gaze shifts: arrivals on someone who neither holds nor soon takes the floor.
     horizon = int(round(cfg.false_shift_horizon_s * rate))
@@ -695,7 +756,7 @@ def score_episode(timeline: EpisodeTimeline, config: ScoringConfig | None = None
         reached = set(range(len(opps)))
     else:
         judged_on = (recording if recording is not None
-                     else GroundTruth(cl.recording_va, rate, cfg))
+                     else GroundTruth(cl.recording_va, rate, cfg, history=timeline.history_va))
         events = cl.events
         opps = judged_on.opportunities
         reached = {j for j, o in enumerate(opps) if cl.reached(o.start, o.end)}
@@ -750,6 +811,9 @@ def score_episode(timeline: EpisodeTimeline, config: ScoringConfig | None = None
         head_travel_per_min=(timeline.head_travel / minutes
                              if timeline.head_travel is not None and minutes > 0 else None),
         quick_shifts=quick_shifts,
+        moved_shifts=moved,
+        unmoved_shifts=unmoved,
+        unmoved_share=unmoved / len(latencies) if latencies else None,
         covered_opportunities=covered,
         shift_latencies_s=latencies,
         **outcomes,

@@ -148,19 +148,20 @@ def test_workers_must_be_positive(corpus3, tmp_path, capsys):
 def test_bad_session_under_two_workers_is_named_and_the_rest_is_kept(broken_copy, tmp_path,
                                                                     capsys):
     c = broken_copy
-    err = _error(["evaluate", "--agents", "reactive,mmvap", "--seeds", "0", "--workers", "2",
-                  *_common(c, tmp_path)], capsys)
+    argv = ["evaluate", "--agents", "reactive,mmvap", "--seeds", "0", "--workers", "2",
+            "--max-windows", "1", *_common(c, tmp_path)]
+    err = _error(argv, capsys)
     assert "2 of 6 episode(s) failed; 4 finished and are in" in err
     for agent in ("reactive", "mmvap"):
-        assert f"{agent} on tiny-1 (seed 0): RecordingError: {c['bad']}: not valid JSON" in err
+        assert (f"{agent} on tiny-1 (seed 0, from 0 s): RecordingError: {c['bad']}: not valid "
+                "JSON") in err
     assert "BrokenProcessPool" not in err
     done = read_results(tmp_path / RESULTS)
     assert sorted((r["agent"], r["dialogue_id"]) for r in done.values()) == [
         ("mmvap", "tiny-0"), ("mmvap", "tiny-2"), ("reactive", "tiny-0"), ("reactive", "tiny-2")]
     # Fixed, the rerun runs only the two failed episodes.
     shutil.copy(Path(c["original_root"]) / "tiny-1" / "va.json", c["bad"])
-    assert main(["evaluate", "--agents", "reactive,mmvap", "--seeds", "0", "--workers", "2",
-                 *_common(c, tmp_path)]) == 0
+    assert main(argv) == 0
     assert len(read_results(tmp_path / RESULTS)) == 6
     assert len((tmp_path / RESULTS).read_text().splitlines()) == 6  # nothing ran twice
 
@@ -186,10 +187,11 @@ def test_config_error_in_a_worker_is_named(corpus3, tmp_path, capsys):
     bad_agent = tmp_path / "bad_env.yaml"
     bad_agent.write_text("policy: reactive\nenv:\n  perception: telepathy\n")
     err = _error(["evaluate", "--agents", f"reactive,{bad_agent}", "--seeds", "0",
-                  "--workers", "2", "--max-dialogues", "2", *_common(corpus3, tmp_path / "o")],
+                  "--workers", "2", "--max-dialogues", "2", "--max-windows", "1",
+                  *_common(corpus3, tmp_path / "o")],
                  capsys)
     assert "2 of 4 episode(s) failed; 2 finished" in err
-    assert "bad_env on tiny-0 (seed 0): ConfigError: " in err
+    assert "bad_env on tiny-0 (seed 0, from 0 s): ConfigError: " in err
     assert "telepathy" in err
     assert len(read_results(tmp_path / "o" / RESULTS)) == 2
 

@@ -127,7 +127,8 @@ def test_grid_search_writes_the_tuned_preset_with_provenance(tmp_path):
     space = {"hangover_s": [0.05, 0.1, 0.3], "silence_threshold_s": [1.0, 1.5, 2.0]}
     kw = dict(split="validation", seeds=(0, 1), dialogues=["d1", "d2"], space=space,
               episode_fn=fake_episode, progress=False, out_dir=tmp_path / "run",
-              command="haru-sim tune --agent reactive", corpus="some/corpus")
+              command="haru-sim tune --agent reactive", corpus="some/corpus",
+              windows="drawn")  # made-up dialogues: no durations to tile
     r = tune("reactive", objective="gaze_correctness", **kw)
     assert len(r.trials) == 9 and len(CALLS) == 9 * 2 * 2
     assert r.best.params["hangover_s"] == 0.1 and r.best.params["silence_threshold_s"] == 1.0
@@ -204,7 +205,7 @@ def test_sweep_on_validation_never_opens_a_test_session(corpus6, opened, tmp_pat
 def test_trials_carry_the_numerators_and_denominators(tmp_path):
     r = tune("reactive", split="validation", seeds=(0,), dialogues=["d1", "d2"],
              space={"silence_threshold_s": [1.5]}, episode_fn=fake_episode, progress=False,
-             out_dir=tmp_path, objective="mediation_recall")
+             out_dir=tmp_path, objective="mediation_recall", windows="drawn")
     t = r.trials[0]
     assert t.counts["mediation_recall"] == [6.0, 8.0] and t.metrics["mediation_recall"] == 0.75
     assert t.counts["inappropriate_rate"] == [0.0, 8.0]

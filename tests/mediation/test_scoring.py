@@ -129,3 +129,58 @@ def test_head_travel_per_minute_and_bad_timelines():
         EpisodeTimeline(SHIFT, np.zeros(5), frame_rate=RATE)
     with pytest.raises(ConfigError, match="addressee"):
         EpisodeTimeline(SHIFT, gaze_of(160, []), [Intervention(1.0, 2)], frame_rate=RATE)
+
+
+def test_dominance_counts_the_speech_before_the_window():
+    # In the window alone A has all the speech before the 1.5 s pause: a dominance opportunity.
+    window = va_of(10, a=[(0.0, 3.0), (4.5, 8.0)], b=[])
+    [opp] = opportunities(window, RATE)
+    assert (opp.kind, opp.addressee) == ("dominance", 1)
+    # With the 50 s of the dialogue before it, in which B spoke most, nobody dominates.
+    history = va_of(50, a=[(10.0, 20.0)], b=[(21.0, 49.0)])
+    assert opportunities(window, RATE, history=history) == []
+    # A long silence goes to the less talkative person since the dialogue's start: A here,
+    # though B says nothing inside the window.
+    window = va_of(10, a=[(0.0, 3.0), (6.0, 8.0)], b=[])
+    [opp] = opportunities(window, RATE, history=history)
+    assert (opp.start, opp.kind, opp.addressee) == (3.0, "long_silence", 0)
+    assert opportunities(window, RATE)[0].addressee == 1
+
+
+def test_a_silence_begun_before_the_window_is_no_opportunity():
+    history = va_of(5, a=[(0.0, 4.0)], b=[])
+    window = va_of(10, a=[(3.0, 8.0)], b=[])  # silent 4-8 s of the dialogue: 4 s, from before
+    assert opportunities(window, RATE, history=history) == []
+    # A silence that starts on the window's first frame, after speech in the history, is one.
+    history = va_of(5, a=[(0.0, 5.0)], b=[])
+    [opp] = opportunities(window, RATE, history=history)
+    assert (opp.start, opp.end) == (0.0, 3.0)
+
+
+def test_the_timeline_history_reaches_the_scorer():
+    window = va_of(10, a=[(0.0, 3.0), (4.5, 8.0)], b=[])
+    history = va_of(50, a=[(10.0, 20.0)], b=[(21.0, 49.0)])
+    ivs = [Intervention(3.2, 1)]
+    alone = score_episode(EpisodeTimeline(window, gaze_of(200, [(0, 0)]), ivs, frame_rate=RATE))
+    assert (alone.opportunities, alone.appropriate) == (1, 1)
+    s = score_episode(EpisodeTimeline(window, gaze_of(200, [(0, 0)]), ivs, frame_rate=RATE,
+                                      history_va=history))
+    assert (s.opportunities, s.appropriate) == (0, 0)
+
+
+def test_a_gaze_that_never_left_the_new_holder_is_reported_apart():
+    # The gaze sits on B from the start: B's shift is unmoved, not a 0.5 s anticipation.
+    s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 1)]), frame_rate=RATE))
+    assert (s.shifts, s.unmoved_shifts, s.moved_shifts) == (1, 1, 0)
+    assert s.shift_latencies_s == [None]
+    assert s.shift_latency_median_s is None and s.shift_within_quick is None
+    assert s.unmoved_share == 1.0
+    # Arriving on B inside the window is a move, however early.
+    s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 0), (2.6, 1)]), frame_rate=RATE))
+    assert (s.unmoved_shifts, s.moved_shifts, s.quick_shifts) == (0, 1, 1)
+    assert s.shift_latency_median_s == pytest.approx(-0.9)
+    # Leaving B during the window and coming back is a move too.
+    s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 1), (2.8, 0), (3.6, 1)]),
+                                      frame_rate=RATE))
+    assert (s.unmoved_shifts, s.moved_shifts) == (0, 1)
+    assert s.shift_latency_median_s == pytest.approx(0.1)

@@ -142,7 +142,7 @@ def fake_episode(spec: ResolvedSpec) -> dict:
 def test_evaluate_resumes_without_rerunning(tmp_path):
     CALLS.clear()
     kw = dict(out_dir=tmp_path, seeds=(0, 1), episode_fn=fake_episode, dialogues=["d0", "d1"],
-              progress=False, n_boot=100)
+              progress=False, n_boot=100, windows="drawn")
     r1 = evaluate(["reactive", "mmvap"], **kw)
     assert len(CALLS) == 8 and len(r1.records) == 8
     assert len(read_results(tmp_path / RESULTS)) == 8
@@ -218,7 +218,7 @@ def test_cli_evaluate_and_sweep(tiny_corpus, tmp_path):
     assert main(["evaluate", "--agents", "reactive,mmvap", "--out", str(tmp_path / "ev"),
                  "--workers", "2", *common]) == 0
     lines = (tmp_path / "ev" / "results.jsonl").read_text().splitlines()
-    assert len(lines) == 2 * 2  # agents x dialogues
+    assert len(lines) == 2 * 2 * 3  # agents x dialogues x the disjoint 10 s windows of 30 s
     for name in ("summary.md", "summary.csv", "summary.json", "results.jsonl"):
         assert (tmp_path / "ev" / name).is_file()
     assert main(["sweep", "--out", str(tmp_path / "sw"), "--reactive-thresholds", "1,2",

@@ -163,6 +163,9 @@ def register(subparsers) -> None:
     e.add_argument("--baseline", default=None,
                    help="one of --agents, which the differences are paired against "
                         "(default: reactive when evaluated)")
+    e.add_argument("--bound", default=None,
+                   help="one of --agents: the upper bound whose headroom over the baseline "
+                        "each agent's share is of (default: ceiling when evaluated)")
     _common(e, "out/evaluate")
     e.set_defaults(func=_evaluate)
 
@@ -205,7 +208,8 @@ def _evaluate(args: argparse.Namespace) -> int:
                       seeds=seeds, out_dir=args.out, workers=args.workers,
                       overrides=parse_sets(args.sets), max_dialogues=args.max_dialogues,
                       baseline=args.baseline, progress=not args.no_progress,
-                      engine=args.engine, windows=args.windows, max_windows=args.max_windows)
+                      engine=args.engine, windows=args.windows, max_windows=args.max_windows,
+                      bound=args.bound)
     print(result.markdown())
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0

@@ -12,6 +12,10 @@ bootstrap (``scipy.stats.bootstrap(method="BCa")``), seeded and vectorised.
   much they contain instead of averaging noisy per-dialogue ratios.
 - :func:`paired_difference` / :func:`paired_ratio_difference`: agent minus baseline over the
   dialogues both have, resampled jointly, so between-dialogue variation cancels.
+- :func:`headroom_share` / :func:`headroom_ratio_share`: the share of the baseline-to-bound
+  headroom an agent closes, ``(agent - baseline) / (bound - baseline)``, the three resampled
+  jointly over the dialogues all have (1: as good as the bound; 0: no better than the
+  baseline; negative: worse). A resample whose bound equals the baseline has no share.
 
 **Small samples.** A bootstrap interval is too narrow with few clusters: it uses the plug-in
 spread (divisor n, not n - 1) and normal rather than Student tails, so a nominal 95 % BCa
@@ -234,3 +238,56 @@ def paired_ratio_difference(agent: Mapping[str, tuple[float, float]],
 
 def _finite(v: float | None) -> bool:
     return v is not None and bool(np.isfinite(v))
+
+
+def _share(agent: np.ndarray, base: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    gap = bound - base
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(gap != 0, (agent - base) / np.where(gap != 0, gap, 1.0), np.nan)
+
+
+def _mean_share(a: np.ndarray, b: np.ndarray, c: np.ndarray, axis: int = -1) -> np.ndarray:
+    return _share(np.mean(a, axis=axis), np.mean(b, axis=axis), np.mean(c, axis=axis))
+
+
+def _ratio_share(an: np.ndarray, ad: np.ndarray, bn: np.ndarray, bd: np.ndarray,
+                 cn: np.ndarray, cd: np.ndarray, axis: int = -1) -> np.ndarray:
+    return _share(_pooled(an, ad, axis), _pooled(bn, bd, axis), _pooled(cn, cd, axis))
+
+
+def headroom_share(agent: Mapping[str, float | None], baseline: Mapping[str, float | None],
+                   bound: Mapping[str, float | None], *, n_boot: int = DEFAULT_BOOT,
+                   confidence: float = DEFAULT_CONFIDENCE, seed: int = 0) -> Estimate:
+    """``(mean agent - mean baseline) / (mean bound - mean baseline)`` over the dialogues all
+    three have, with its cluster interval (None when the bound equals the baseline)."""
+    keys = [k for k in sorted(set(agent) & set(baseline) & set(bound))
+            if _finite(agent[k]) and _finite(baseline[k]) and _finite(bound[k])]
+    if not keys:
+        return Estimate(None, None, None, 0, "empty")
+    cols = tuple(np.array([m[k] for k in keys], dtype=np.float64)
+                 for m in (agent, baseline, bound))
+    value = float(_mean_share(*cols))
+    if not np.isfinite(value):
+        return Estimate(None, None, None, len(keys), "empty")
+    return _interval(cols, _mean_share, value, n_boot=n_boot, confidence=confidence, seed=seed)
+
+
+def headroom_ratio_share(agent: Mapping[str, tuple[float, float]],
+                         baseline: Mapping[str, tuple[float, float]],
+                         bound: Mapping[str, tuple[float, float]], *,
+                         n_boot: int = DEFAULT_BOOT, confidence: float = DEFAULT_CONFIDENCE,
+                         seed: int = 0) -> Estimate:
+    """:func:`headroom_share` of pooled ratios (``(num, den)`` per dialogue)."""
+    keys = sorted(set(agent) & set(baseline) & set(bound))
+    parts = [np.array([m[k] for k in keys], dtype=np.float64).reshape(-1, 2)
+             for m in (agent, baseline, bound)]
+    keep = np.all([np.isfinite(x).all(axis=1) for x in parts], axis=0) if keys else []
+    parts = [x[keep] for x in parts]
+    if not keys or not len(parts[0]) or any(x[:, 1].sum() <= 0 for x in parts):
+        return Estimate(None, None, None, len(parts[0]) if keys else 0, "empty")
+    cols = tuple(c for x in parts for c in (x[:, 0], x[:, 1]))
+    value = float(_ratio_share(*cols))
+    if not np.isfinite(value):
+        return Estimate(None, None, None, len(parts[0]), "empty")
+    return _interval(cols, _ratio_share, value, n_boot=n_boot, confidence=confidence,
+                     seed=seed)

@@ -27,7 +27,17 @@ from typing import Any
 
 from haru_sim.errors import ConfigError, HaruSimError
 from haru_sim.evaluation.engine import Engine, WorkerDied, get_engine
-from haru_sim.evaluation.report import MetricRow, summarize, title_of, to_markdown, write_tables
+from haru_sim.evaluation.report import (
+    HeadroomRow,
+    MetricRow,
+    headroom,
+    headroom_markdown,
+    summarize,
+    title_of,
+    to_markdown,
+    write_headroom,
+    write_tables,
+)
 from haru_sim.evaluation.results import ResultsWriter, read_results, repair_tail
 from haru_sim.evaluation.runner import dialogue_ids, run_episode
 from haru_sim.evaluation.spec import EpisodeSpec, ResolvedSpec, SpecResolver
@@ -36,6 +46,8 @@ from haru_sim.evaluation.windows import Windows, check_mode, plan_windows
 RESULTS = "results.jsonl"
 #: The agent the differences are paired against when none is named (if it is evaluated).
 DEFAULT_BASELINE = "reactive"
+#: The agent whose headroom over the baseline is shared out when none is named.
+DEFAULT_BOUND = "ceiling"
 #: How many failed episodes an :class:`EpisodesFailed` message lists one by one.
 _LISTED_FAILURES = 10
 
@@ -199,9 +211,14 @@ class EvaluationResult:
     paths: dict[str, Path] = field(default_factory=dict)
     baseline: str = DEFAULT_BASELINE
     meta: dict[str, Any] = field(default_factory=dict)
+    headroom: list[HeadroomRow] = field(default_factory=list)
+    bound: str | None = None
 
     def markdown(self) -> str:
-        return to_markdown(self.rows, self.baseline, title_of(self.meta) if self.meta else None)
+        text = to_markdown(self.rows, self.baseline, title_of(self.meta) if self.meta else None)
+        if self.headroom and self.bound is not None:
+            text += "\n" + headroom_markdown(self.headroom, self.baseline, self.bound)
+        return text
 
 
 def build_specs(agents: Sequence[str], dialogues: Sequence[str], seeds: Sequence[int], *,
@@ -238,13 +255,15 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
              baseline: str | None = None, progress: bool = True, n_boot: int = 2000,
              episode_fn: EpisodeFn = run_episode, dialogues: Sequence[str] | None = None,
              engine: str | Engine | None = None, windows: str = "disjoint",
-             max_windows: int | None = None) -> EvaluationResult:
+             max_windows: int | None = None, bound: str | None = None) -> EvaluationResult:
     """Run every agent on every window of every dialogue of ``split`` with every seed; write
     the results and the tables under ``out_dir``. ``overrides`` are environment parameters
     (``--set``). ``windows``: "disjoint" (each dialogue tiled into windows that do not
     overlap, every seed on each) or "drawn" (see :mod:`haru_sim.evaluation.windows`).
     ``baseline`` is the agent the differences are paired against; it must be one of
-    ``agents`` (None: ``reactive`` when it is evaluated, else no differences)."""
+    ``agents`` (None: ``reactive`` when it is evaluated, else no differences). ``bound``: the
+    agent whose headroom over the baseline the other agents' shares are of (``headroom.md``;
+    None: ``ceiling`` when it is evaluated with the baseline)."""
     check_mode(windows)
     if not agents:
         raise ConfigError("no agents given", field="agents")
@@ -259,6 +278,11 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     elif baseline not in names:
         raise ConfigError(f"baseline {baseline!r} is not one of the evaluated agents {names}; "
                           "add it to the agents or choose one of them", field="baseline")
+    if bound is None:
+        bound = DEFAULT_BOUND if DEFAULT_BOUND in names else None
+    elif bound not in names:
+        raise ConfigError(f"bound {bound!r} is not one of the evaluated agents {names}",
+                          field="bound")
     dialogues = select_dialogues(dialogues, max_dialogues, preset=preset, corpus=corpus,
                                  split=split, overrides=overrides)
     out = Path(out_dir)
@@ -275,5 +299,9 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
             "baseline": baseline,
             "response": sorted({str(r.get("response", "open_loop")) for r in records})}
     paths = write_tables(rows, out, baseline, meta)
+    shares: list[HeadroomRow] = []
+    if bound is not None and baseline in names and bound != baseline:
+        shares = headroom(records, names, baseline, bound, n_boot=n_boot)
+        paths.update(write_headroom(shares, out, baseline, bound, title_of(meta)))
     paths["results"] = out / RESULTS
-    return EvaluationResult(records, rows, paths, baseline, meta)
+    return EvaluationResult(records, rows, paths, baseline, meta, shares, bound)

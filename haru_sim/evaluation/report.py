@@ -9,6 +9,12 @@ Metrics are :data:`haru_sim.mediation.scoring.METRICS` (their names, in table or
 :data:`METRICS` here); the ratio ones are pooled over episodes as ``sum(numerator) /
 sum(denominator)`` with the numerator and denominator the table names; the rest are means of
 per-dialogue means.
+
+**Headroom** (:func:`headroom`, ``headroom.md`` / ``headroom.csv``): each agent's share of the
+gap between the baseline (the tuned reactive one) and a bound (the ceiling policy) per
+metric, ``(agent - baseline) / (bound - baseline)`` with its cluster interval: 1 is as good as
+the bound, 0 no better than the baseline. Read a share with the gap beside it: where the bound
+is barely better than the baseline the share is noise.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from haru_sim.evaluation.bootstrap import (
     Estimate,
     bootstrap_mean,
     bootstrap_ratio,
+    headroom_ratio_share,
+    headroom_share,
     paired_difference,
     paired_ratio_difference,
 )
@@ -106,6 +114,96 @@ def summarize(records: Sequence[dict], agents: Sequence[str] | None = None,
                                                                        diff.high, diff.n)
             rows.append(row)
     return rows
+
+
+#: Metrics the headroom table reports (those a policy is judged on).
+HEADROOM_METRICS: tuple[str, ...] = (
+    "gaze_correctness", "shift_within_quick", "false_gaze_shifts_per_min", "inappropriate_rate",
+    "mediation_recall", "pre_empted_onsets", "answer_rate", "balance_change",
+)
+
+
+@dataclass
+class HeadroomRow:
+    """One agent's share of the baseline-to-bound headroom on one metric."""
+
+    agent: str
+    metric: str
+    n: int
+    share: float | None
+    low: float | None
+    high: float | None
+    baseline: float | None  # the baseline's value
+    bound: float | None  # the bound's value
+
+
+def headroom(records: Sequence[dict], agents: Sequence[str], baseline: str, bound: str,
+             metrics: Sequence[str] = HEADROOM_METRICS, n_boot: int = DEFAULT_BOOT,
+             seed: int = 0) -> list[HeadroomRow]:
+    """Each agent's (other than ``baseline`` and ``bound``) share of the headroom per metric."""
+    rows = []
+    for metric in metrics:
+        ratio = metric_spec(metric).kind == "ratio"
+        base, top = per_dialogue(records, baseline, metric), per_dialogue(records, bound, metric)
+        base_v = _value(base, ratio)
+        top_v = _value(top, ratio)
+        for agent in agents:
+            if agent in (baseline, bound):
+                continue
+            vals = per_dialogue(records, agent, metric)
+            est = (headroom_ratio_share(vals, base, top, n_boot=n_boot, seed=seed) if ratio
+                   else headroom_share(vals, base, top, n_boot=n_boot, seed=seed))
+            rows.append(HeadroomRow(agent, metric, est.n, est.value, est.low, est.high,
+                                    base_v, top_v))
+    return rows
+
+
+def _value(vals: dict[str, Any], ratio: bool) -> float | None:
+    """The pooled ratio or the mean over dialogues of per-dialogue values."""
+    if ratio:
+        den = sum(v[1] for v in vals.values())
+        return sum(v[0] for v in vals.values()) / den if den > 0 else None
+    v = [x for x in vals.values() if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def headroom_markdown(rows: Sequence[HeadroomRow], baseline: str, bound: str,
+                      title: str | None = None) -> str:
+    """A row per metric: the baseline's and the bound's values, then each agent's share."""
+    agents = list(dict.fromkeys(r.agent for r in rows))
+    metrics = list(dict.fromkeys(r.metric for r in rows))
+    cell = {(r.agent, r.metric): r for r in rows}
+    header = ["metric", baseline, bound, *agents]
+    lines = [f"## {title}", ""] if title else []
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for m in metrics:
+        first = next(r for r in rows if r.metric == m)
+        cells = [m, _fmt(first.baseline), _fmt(first.bound)]
+        for a in agents:
+            r = cell.get((a, m))
+            cells.append("-" if r is None else _ci(r.share, r.low, r.high))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", f"Share of the {baseline}-to-{bound} headroom, (agent - {baseline}) / "
+              f"({bound} - {baseline}), per metric (1: as good as {bound}; 0: no better than "
+              f"{baseline}; negative: worse), with 95 % cluster bootstrap intervals over "
+              "dialogues; ratios pooled. Where the two columns of values are close the share "
+              "is noise."]
+    return "\n".join(lines) + "\n"
+
+
+def write_headroom(rows: Sequence[HeadroomRow], out_dir: str | Path, baseline: str,
+                   bound: str, title: str | None = None) -> dict[str, Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "headroom.md"
+    md.write_text(headroom_markdown(rows, baseline, bound, title))
+    path = out / "headroom.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(HeadroomRow.__dataclass_fields__))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in asdict(r).items()})
+    return {"headroom_markdown": md, "headroom_csv": path}
 
 
 def _clip(v: float | None, lo: float, hi: float) -> float | None:

@@ -1,14 +1,24 @@
-# DQN on the discrete action space (rl-baselines3-zoo style; see ppo.yml). DQN needs Discrete:
-# action_mode must stay "discrete".
+# DQN (rl-baselines3-zoo style; see ppo.yml for the keys and the reward design). DQN needs a
+# Discrete action space: action_mode discrete, Discrete(9) = gaze * 3 + intervention.
 haru_sim/Mediation-v0:
   n_envs: 1
-  n_timesteps: 500000
+  n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
+  frame_stack: 4
   env_kwargs:
     action_mode: discrete
-    physics: kinematic
-    motor_rate_hz: 20
+    physics: kinematic        # the fast settings: no MuJoCo dynamics ...
+    motor_rate_hz: 20         # ... and motor goals at the control rate
+    # The reward design (haru_sim/env/reward.py): per-second gaze credit relative to the
+    # recording's floor shares (a static gaze earns nothing), a bonus per floor transfer
+    # reached in time, interventions priced by the closed-loop judge.
+    reward_gaze: 1.0
+    reward_gaze_baseline: 1.0
+    reward_gaze_shift: 0.5
+    reward_appropriate: 2.0
+    reward_inappropriate: -1.0
+    reward_head_motion: -0.01
   learning_rate: 1.0e-4
   buffer_size: 100000
   learning_starts: 5000       # about 4 episodes of random play before the first update

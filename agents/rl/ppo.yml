@@ -1,17 +1,27 @@
-# PPO on the discrete action space (rl-baselines3-zoo style: one entry per env id; every key
-# other than n_envs, n_timesteps, policy, policy_kwargs and env_kwargs is a PPO keyword).
-# An episode is a 60 s window at 20 Hz = 1200 steps; an intervention's reward arrives 1 s
+# PPO (rl-baselines3-zoo style: one entry per env id; every key other than n_envs,
+# n_timesteps, policy, policy_kwargs, frame_stack and env_kwargs is a PPO keyword).
+# An episode is a 60 s window at 20 Hz = 1200 steps; an intervention's verdict arrives 1 s
 # (20 steps) after it starts, so gamma 0.99 (horizon ~100 steps = 5 s) spans it.
 haru_sim/Mediation-v0:
-  n_envs: 2
-  n_timesteps: 500000
+  n_envs: 1
+  n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
+  frame_stack: 4              # the last 4 observations (0.2 s): onsets and trends, not levels
   env_kwargs:
-    action_mode: discrete     # Discrete(9) = gaze * 3 + intervention
+    # action_mode: multidiscrete (the env's default): gaze and intervention factorised
     physics: kinematic        # the fast settings: no MuJoCo dynamics ...
     motor_rate_hz: 20         # ... and motor goals at the control rate
-  n_steps: 1024               # per env: 2048 steps (~1.7 episodes) per update
+    # The reward design (haru_sim/env/reward.py): per-second gaze credit relative to the
+    # recording's floor shares (a static gaze earns nothing), a bonus per floor transfer
+    # reached in time, interventions priced by the closed-loop judge.
+    reward_gaze: 1.0
+    reward_gaze_baseline: 1.0
+    reward_gaze_shift: 0.5
+    reward_appropriate: 2.0
+    reward_inappropriate: -1.0
+    reward_head_motion: -0.01
+  n_steps: 1024
   batch_size: 256
   n_epochs: 10
   learning_rate: 3.0e-4

@@ -50,12 +50,35 @@ def register(subparsers) -> None:
     # An evaluation of 4 x 1200-step episodes every 25k steps costs about 20 % extra steps.
     t.add_argument("--eval-freq", type=nonnegative_int, default=25_000, help="env steps (0: off)")
     t.add_argument("--eval-episodes", type=positive_int, default=4, help="validation episodes per eval")
+    t.add_argument("--eval-set", dest="eval_sets", action="append", metavar="KEY=VALUE",
+                   default=[], help="env setting of the validation episodes (corpus=DIR, "
+                                    "annotations=DIR: validate on another corpus; repeatable)")
     t.add_argument("--no-resume", action="store_true", help="start over even if OUT has a run")
     t.add_argument("--engine", default="local", choices=("local", "ray"),
                    help="where --seeds runs go (ray: pip install 'haru-sim[ray]')")
     t.add_argument("--workers", type=positive_int, default=1, help="seeds trained at once (default 1)")
     t.add_argument("--verbose", type=nonnegative_int, default=0)
     t.set_defaults(func=_train)
+
+    s = sub.add_parser("search", help="grid search on the validation split (never test)")
+    s.add_argument("--algo", default="ppo", choices=ALGOS)
+    s.add_argument("--grid", dest="grid", action="append", metavar="KEY=V1,V2", required=True,
+                   help="a hyperparameter, zoo key (frame_stack) or env field and its values "
+                        "(repeatable; every combination is a trial)")
+    s.add_argument("--timesteps", type=positive_int, required=True, help="env steps per trial")
+    s.add_argument("--objective", default=None,
+                   help="haru-sim tune's objective language over validation metrics "
+                        "(default: gaze_correctness + mediation_recall - 0.5*inappropriate)")
+    s.add_argument("--preset", default="default")
+    s.add_argument("--seed", type=nonnegative_int, default=0)
+    s.add_argument("--n-envs", type=positive_int, default=None)
+    s.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[])
+    s.add_argument("--eval-set", dest="eval_sets", action="append", metavar="KEY=VALUE",
+                   default=[], help="env setting of the validation episodes (corpus=DIR, ...)")
+    s.add_argument("--eval-episodes", type=positive_int, default=7)
+    s.add_argument("--hyperparams", default=None)
+    s.add_argument("--out", default=None, help="output folder (default runs/rl/search_<algo>)")
+    s.set_defaults(func=_search)
 
     e = sub.add_parser("eval", help="score a trained model next to the scripted agents")
     e.add_argument("--model", required=True, action="append",
@@ -70,6 +93,22 @@ def register(subparsers) -> None:
                         "is evaluated, else none)")
     _common(e, "out/rl_eval")
     e.set_defaults(func=_eval)
+
+    c = sub.add_parser("curves", help="learning curves per algorithm over seeds, scripted "
+                                      "agents' levels as lines")
+    c.add_argument("--run", dest="runs", action="append", required=True, metavar="ALGO=DIR",
+                   help="a label and an rl train --seeds folder (repeatable)")
+    c.add_argument("--agents", default="reactive_tuned,mmvap",
+                   help="scripted agents drawn as levels ('' for none)")
+    c.add_argument("--level-episodes", type=positive_int, default=6,
+                   help="training-split episodes per scripted agent")
+    c.add_argument("--levels", default=None,
+                   help="levels JSON: read when it exists, else computed and written there "
+                        "(default OUT with .levels.json)")
+    c.add_argument("--window", type=positive_int, default=10, help="episodes in the trailing mean")
+    c.add_argument("--title", default="")
+    c.add_argument("--out", default="docs/figures/rl_curves.png")
+    c.set_defaults(func=_curves)
 
     p = sub.add_parser("plot", help="training curve PNG of a run (Monitor files, evaluations)")
     p.add_argument("--run", required=True, help="an rl train output folder")
@@ -86,6 +125,7 @@ def _train(args: argparse.Namespace) -> int:
           "overrides": parse_sets(args.sets), "resume": not args.no_resume,
           "hyperparams_path": args.hyperparams, "checkpoint_freq": args.checkpoint_freq,
           "eval_freq": args.eval_freq, "n_eval_episodes": args.eval_episodes,
+          "eval_overrides": parse_sets(args.eval_sets),
           "verbose": args.verbose}
     if args.seeds:
         results = train_seeds(args.algo, _ints(args.seeds), out, engine=args.engine,
@@ -96,6 +136,31 @@ def _train(args: argparse.Namespace) -> int:
         start = f" (resumed from {r.resumed_from})" if r.resumed_from else ""
         print(f"{args.algo} seed {r.config['seed']}: {r.num_timesteps} steps{start} in "
               f"{r.wall_s:.1f} s -> {r.model_path}")
+    return 0
+
+
+def _search(args: argparse.Namespace) -> int:
+    import yaml
+
+    from haru_sim.training.search import DEFAULT_OBJECTIVE, grid_search
+
+    grid: dict[str, list] = {}
+    for item in args.grid:
+        key, sep, values = item.partition("=")
+        if not sep or not key.strip() or not values.strip():
+            raise ConfigError(f"--grid expects KEY=V1,V2,..., got {item!r}", field="--grid")
+        grid[key.strip()] = [yaml.safe_load(v) for v in values.split(",")]
+    out = args.out or f"runs/rl/search_{args.algo}"
+    result = grid_search(args.algo, grid, out, timesteps=args.timesteps,
+                         objective=args.objective or DEFAULT_OBJECTIVE, seed=args.seed,
+                         overrides=parse_sets(args.sets), n_eval_episodes=args.eval_episodes,
+                         preset=args.preset, n_envs=args.n_envs,
+                         hyperparams_path=args.hyperparams,
+                         eval_overrides=parse_sets(args.eval_sets))
+    for t in result.trials:
+        print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in t.items()))
+    print(f"best: {result.best}\nwrote {Path(out) / 'trials.csv'}, {Path(out) / 'search.json'}")
     return 0
 
 
@@ -142,6 +207,35 @@ def _model_names(name: str, models: list[Path]) -> list[str]:
     if len(set(tags)) < len(tags):
         tags = [str(i) for i in range(len(models))]
     return [f"{name}_{t}" for t in tags]
+
+
+def _curves(args: argparse.Namespace) -> int:
+    from haru_sim.training.curves import (
+        plot_algorithm_curves,
+        scripted_levels,
+        seed_runs,
+        write_levels,
+    )
+
+    runs = {}
+    for item in args.runs:
+        label, sep, folder = item.partition("=")
+        if not sep or not label or not folder:
+            raise ConfigError(f"--run expects ALGO=DIR, got {item!r}", field="--run")
+        runs[label] = seed_runs(folder)
+    levels_path = Path(args.levels or str(Path(args.out).with_suffix("")) + ".levels.json")
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    if levels_path.is_file():
+        levels = json.loads(levels_path.read_text())
+    elif agents:
+        first = next(iter(runs.values()))[0]
+        levels = scripted_levels(agents, first / "config.json", args.level_episodes)
+        write_levels(levels, levels_path)
+        print(f"wrote {levels_path}")
+    else:
+        levels = {}
+    print(f"wrote {plot_algorithm_curves(runs, args.out, levels=levels, window=args.window, title=args.title)}")
+    return 0
 
 
 def _plot(args: argparse.Namespace) -> int:

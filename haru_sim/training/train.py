@@ -69,12 +69,15 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
              overrides: Mapping[str, Any] | None = None, resume: bool = True, *,
              hyperparams_path: str | Path | None = None, checkpoint_freq: int = 25_000,
              eval_freq: int = 25_000, n_eval_episodes: int = 4, eval_split: str = "validation",
-             verbose: int = 0, callbacks: Sequence[Any] = ()) -> TrainResult:
+             eval_overrides: Mapping[str, Any] | None = None, verbose: int = 0,
+             callbacks: Sequence[Any] = ()) -> TrainResult:
     """Train ``algo`` on ``preset`` for ``timesteps`` env steps (default: the zoo entry's
     ``n_timesteps``) with ``seed``; write everything under ``out_dir`` (see the module doc).
 
     ``checkpoint_freq`` and ``eval_freq`` count total env steps (over all envs); 0 turns them
     off (a final checkpoint is still written, so a longer target can extend the run).
+    ``eval_overrides``: env settings of the validation episodes on top of the training ones
+    (``{"corpus": ..., "annotations": ...}``: validate on another corpus's ``eval_split``).
     ``callbacks`` are extra SB3 callbacks (tests use one to simulate a kill). With ``resume`` a
     previous run in ``out_dir`` continues from its newest checkpoint (or is returned as it is
     when its final model already has ``timesteps``); its configuration must match.
@@ -115,14 +118,17 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     env_settings = {k: v for k, v in env_kwargs.items() if k != "preset"}
     load_config(preset, **env_settings, **TRAIN_SPACES)
     if eval_freq > 0:
-        load_config(preset, **{**env_settings, "split": eval_split}, **TRAIN_SPACES)
+        eval_kwargs = {**env_kwargs, **dict(eval_overrides or {})}
+        load_config(preset, **{**{k: v for k, v in eval_kwargs.items() if k != "preset"},
+                               "split": eval_split}, **TRAIN_SPACES)
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config = {"algo": algo, "seed": seed, "n_envs": n_envs, "frame_stack": frame_stack,
               "obs_columns": list(OBS_COLUMNS), "policy": policy,
               "policy_kwargs": policy_kwargs, "hyperparams": hp, "env_kwargs": env_kwargs,
-              "env_id": ENV_ID}
+              "env_id": ENV_ID, "eval": {"split": eval_split, "episodes": n_eval_episodes,
+                                          "overrides": dict(eval_overrides or {})}}
     config_path = out / "config.json"
     final = out / "model.zip"
     if config_path.is_file() and resume:
@@ -167,7 +173,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
             cbs.append(make_checkpoint_callback(out, checkpoint_freq, start))
         if eval_freq > 0:
             # The same settings on the validation split, seeded apart from training.
-            specs = validation_specs(env_kwargs, eval_split, n_eval_episodes,
+            specs = validation_specs(eval_kwargs, eval_split, n_eval_episodes,
                                      seed + EVAL_SEED_OFFSET)
             cbs.append(make_validation_callback(out, specs, eval_freq, start, verbose))
         cbs.extend(callbacks)

@@ -242,6 +242,10 @@ def _assert_same_weights(a, b, algo: str) -> None:
     ("ppo", 400, 384, PPO_SMALL),
     # DQN: its replay buffer and exploration schedule resume too.
     ("dqn", 350, 256, {"learning_starts": 100, "buffer_size": 1000}),
+    # Stacked frames: the replayed episode rebuilds each env's stack.
+    ("ppo", 400, 384, {**PPO_SMALL, "frame_stack": 3}),
+    # RecurrentPPO: the LSTM states the next rollout starts from are in the checkpoint.
+    ("ppo_lstm", 400, 384, PPO_SMALL),
 ])
 def test_resume_is_exact(corpus, tmp_path, algo, kill_at, expect_ckpt, extra):
     """Train N steps == train, kill at k, resume to N: the same weights, step count, training
@@ -257,7 +261,7 @@ def test_resume_is_exact(corpus, tmp_path, algo, kill_at, expect_ckpt, extra):
         train_rl(out_dir=out, callbacks=[_kill_at(kill_at)], **kw)
     ckpt, steps = resumable_checkpoint(out)
     assert steps == expect_ckpt
-    if algo == "ppo":  # taken after the update of every rollout it holds
+    if algo.startswith("ppo"):  # taken after the update of every rollout it holds
         assert algo_class(algo).load(ckpt)._n_updates == 3 * PPO_SMALL["n_epochs"]
     resumed = train_rl(out_dir=out, **kw)
     assert resumed.resumed_from == expect_ckpt and resumed.num_timesteps == whole.num_timesteps

@@ -1,7 +1,20 @@
-"""Training augmentation for MM-VAP: modality dropout and speaker swap.
+"""Training augmentation for MM-VAP: modality dropout and speaker swap; and channel
+degradation of the waveform (telephone band, 8 kHz round trips, noise, reverberation, level).
 
-Both work on a ``MMVAPBatch`` and return a new one (inputs are not modified in place). All
-randomness comes from the ``torch.Generator`` passed in, so an augmentation is reproducible.
+Dropout and swap work on a ``MMVAPBatch`` and return a new one (inputs are not modified in
+place). All randomness comes from the ``torch.Generator`` passed in, so an augmentation is
+reproducible.
+
+``degrade_channel`` / ``degrade_audio`` (with a ``ChannelAugmentConfig``) make synthetic speech
+sound like the recordings a deployed model hears: each speaker's channel gets its own chain, in
+this order, each step drawn with its probability from a ``numpy.random.Generator``:
+reverberation (a synthetic room impulse response: Gaussian noise under an exponential decay of
+a drawn RT60, the direct path kept), an 8 kHz round trip (``scipy.signal.resample_poly`` down
+and back, which removes everything above 4 kHz), a telephone band-pass (300-3400 Hz, 4th-order
+Butterworth), additive noise (white, pink or brown, at a drawn SNR relative to the channel's
+speech RMS, so silences get a noise floor as real lines have) and a level change (clipped to
+[-1, 1]). The pretrained front-ends' features are cached once per rendition (see
+``haru_sim.vap.backbones.feature_cache``).
 
 * Modality dropout is MASKING, never deletion: a dropped face stream sets that speaker's
   ``face_mask`` to False over the whole chunk (the model then reads its "no face" token); a
@@ -16,14 +29,19 @@ randomness comes from the ``torch.Generator`` passed in, so an augmentation is r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
+import numpy as np
 import torch
 from torch import Tensor
 
+from haru_sim.errors import ConfigError
 from haru_sim.vap.model import speaker_swap_permutation
 
-__all__ = ["MMVAPBatch", "modality_dropout", "swap_speakers", "augment"]
+__all__ = ["MMVAPBatch", "modality_dropout", "swap_speakers", "augment",
+           "ChannelAugmentConfig", "degrade_channel", "degrade_audio", "room_impulse_response",
+           "colored_noise"]
 
 
 @dataclass
@@ -121,3 +139,110 @@ def augment(batch: MMVAPBatch, face_p: float, audio_p: float, swap_p: float, hop
     which = _bernoulli(swap_p, (batch.batch_size,), generator)
     out = swap_speakers(batch, which) if bool(which.any()) else batch
     return modality_dropout(out, face_p, audio_p, hop, generator)
+
+
+# --------------------------------------------------------------------------------------------
+# Channel degradation of the waveform
+# --------------------------------------------------------------------------------------------
+@dataclass
+class ChannelAugmentConfig:
+    """Probabilities and ranges of ``degrade_channel`` (see the module docstring).
+
+    ``*_p`` in [0, 1]; ranges are ``[low, high]`` drawn uniformly: ``rt60_s`` seconds,
+    ``snr_db`` dB of speech over noise, ``level_db`` gain in dB. ``noise_colors`` from
+    "white", "pink", "brown"."""
+
+    reverb_p: float = 0.4
+    rt60_s: tuple[float, float] = (0.15, 0.7)
+    resample_8k_p: float = 0.4
+    telephone_p: float = 0.4
+    noise_p: float = 0.7
+    snr_db: tuple[float, float] = (5.0, 35.0)
+    noise_colors: tuple[str, ...] = ("white", "pink", "brown")
+    level_p: float = 0.8
+    level_db: tuple[float, float] = (-20.0, 6.0)
+    sample_rate: int = 16000
+
+    def __post_init__(self) -> None:
+        for name in ("reverb_p", "resample_8k_p", "telephone_p", "noise_p", "level_p"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:  # also rejects NaN
+                raise ConfigError(f"channel augmentation {name} must be in [0, 1], got {v}")
+        for name in ("rt60_s", "snr_db", "level_db"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ConfigError(f"channel augmentation {name} must be [low, high] with "
+                                  f"low <= high, got {[lo, hi]}")
+        if self.rt60_s[0] <= 0:
+            raise ConfigError(f"channel augmentation rt60_s must be > 0, got {self.rt60_s}")
+        bad = [c for c in self.noise_colors if c not in ("white", "pink", "brown")]
+        if bad or not self.noise_colors:
+            raise ConfigError(f"channel augmentation noise_colors {list(self.noise_colors)}: "
+                              "choose from white, pink, brown")
+        if self.sample_rate != 16000:
+            raise ConfigError(f"channel augmentation runs at 16 kHz, not {self.sample_rate} Hz")
+
+
+def room_impulse_response(rt60_s: float, rng: np.random.Generator,
+                          sample_rate: int = 16000) -> np.ndarray:
+    """A synthetic room: a unit direct path, then Gaussian noise decaying by 60 dB over
+    ``rt60_s`` (starting 2.5 ms later, scaled to a direct-to-reverberant ratio near 0 dB)."""
+    n = max(2, int(rt60_s * sample_rate))
+    t = np.arange(n) / sample_rate
+    tail = rng.standard_normal(n) * np.exp(-6.9078 * t / rt60_s)
+    tail[: int(0.0025 * sample_rate)] = 0.0
+    tail /= max(np.sqrt(np.sum(tail ** 2)), 1e-9)
+    tail[0] = 1.0
+    return tail.astype(np.float32)
+
+
+def colored_noise(n: int, color: str, rng: np.random.Generator) -> np.ndarray:
+    """Unit-RMS noise with a power spectrum ``1 / f ** beta``: white 0, pink 1, brown 2."""
+    beta = {"white": 0.0, "pink": 1.0, "brown": 2.0}[color]
+    spec = rng.standard_normal(n // 2 + 1) + 1j * rng.standard_normal(n // 2 + 1)
+    f = np.fft.rfftfreq(n)
+    f[0] = f[1] if n > 1 else 1.0
+    x = np.fft.irfft(spec / f ** (beta / 2.0), n)
+    return (x / max(float(np.sqrt(np.mean(x ** 2))), 1e-12)).astype(np.float32)
+
+
+def degrade_channel(x: np.ndarray, cfg: ChannelAugmentConfig, rng: np.random.Generator,
+                    active: np.ndarray | None = None) -> np.ndarray:
+    """One speaker's channel ``(n,)`` float32 through the drawn chain. ``active (n,)`` bool:
+    the samples where the speaker talks (the SNR's reference; the whole channel when None)."""
+    from scipy.signal import butter, fftconvolve, resample_poly, sosfilt
+
+    y = np.asarray(x, np.float32)
+    n = len(y)
+    if rng.random() < cfg.reverb_p:
+        rir = room_impulse_response(rng.uniform(*cfg.rt60_s), rng, cfg.sample_rate)
+        y = fftconvolve(y, rir)[:n].astype(np.float32)
+    if rng.random() < cfg.resample_8k_p:
+        y = resample_poly(resample_poly(y, 1, 2), 2, 1)[:n].astype(np.float32)
+    if rng.random() < cfg.telephone_p:
+        sos = butter(4, [300.0, 3400.0], btype="bandpass", fs=cfg.sample_rate, output="sos")
+        y = sosfilt(sos, y).astype(np.float32)
+    if rng.random() < cfg.noise_p:
+        ref = y[active] if active is not None and active.any() else y
+        rms = float(np.sqrt(np.mean(np.square(ref, dtype=np.float64)))) if ref.size else 0.0
+        rms = rms if rms > 1e-6 else 1e-3  # a silent channel still gets a line noise floor
+        color = cfg.noise_colors[int(rng.integers(len(cfg.noise_colors)))]
+        snr = rng.uniform(*cfg.snr_db)
+        y = y + colored_noise(n, color, rng) * np.float32(rms / 10 ** (snr / 20.0))
+    if rng.random() < cfg.level_p:
+        y = y * np.float32(10 ** (rng.uniform(*cfg.level_db) / 20.0))
+    return np.clip(y, -1.0, 1.0).astype(np.float32)
+
+
+def degrade_audio(audio: np.ndarray, cfg: ChannelAugmentConfig, rng: np.random.Generator,
+                  va: np.ndarray | None = None, hop: int = 320) -> np.ndarray:
+    """Both channels ``(2, n)``, each through its own chain (two lines, two rooms).
+    ``va (T, 2)`` frame voice activity (the SNR's reference) at ``hop`` samples a frame."""
+    out = np.empty_like(np.asarray(audio, np.float32))
+    for k in range(audio.shape[0]):
+        active = None
+        if va is not None:
+            active = np.repeat(va[:, k] >= 0.5, hop)[: audio.shape[1]]
+            active = np.pad(active, (0, audio.shape[1] - len(active)))
+        out[k] = degrade_channel(audio[k], cfg, rng, active)
+    return out

@@ -38,7 +38,14 @@ Audio encoders (50 Hz, ``(N, S) -> (N, S // 320, dim)``):
 ``talknet_audio``         ``pretrain_TalkSet.model`` /        past-only windows
                           ``pretrain_AVA.model``
 ``cpc``                   ``60k_epoch4-d0f474de.pt``          exact (9.5 ms delay + LSTM)
+``silero``                ``silero_vad_16k.safetensors`` (    exact (32 ms chunks, held at
+                          ``pkg:silero_vad``, the installed   50 Hz; 0-32 ms delay); frozen,
+                          ``silero-vad`` package's weights)   no LoRA (features cached)
 ========================  ==================================  ===============================
+
+``silero`` gives 129 values per frame (speech probability + LSTM state) of a network trained on
+real speech; it is the front-end of the shipped ``assets/mmvap/silero_audio`` model, the default
+of live perception (see ``silero`` and ``feature_cache``).
 
 Face encoders (face rate, ``(N, T_face, H, W) -> (N, T_face, dim)``): ``talknet_visual``
 (TalkNet checkpoints; crops resized to 112 x 112) and ``r3d_18`` (torchvision's
@@ -68,7 +75,7 @@ __all__ = ["BackboneSpec", "build_encoders", "build_audio_encoder", "build_face_
            "build_av_encoder", "build_whisper", "resolve_checkpoint", "AUDIO_BACKBONES",
            "FACE_BACKBONES", "AV_BACKBONES"]
 
-AUDIO_BACKBONES = ("whisper", "talknet_audio", "cpc")
+AUDIO_BACKBONES = ("whisper", "talknet_audio", "cpc", "silero")
 FACE_BACKBONES = ("talknet_visual", "r3d_18")
 AV_BACKBONES = ("talknet", "whisper_flamingo")
 
@@ -273,6 +280,19 @@ def build_audio_encoder(spec: BackboneSpec, dim: int, frame_hz: int = 50,
         freeze_with_lora(cpc, spec.lora(CPC_LORA_TARGETS, spec.lora_targets))
         enc = CausalCPCEncoder(cpc, hop)
         return AdaptedEncoder(enc, enc.dim, dim, [cpc], hop, info)
+    if spec.audio == "silero":
+        from haru_sim.vap.backbones.silero import SileroFrontEnd, SileroVAD, load_silero
+
+        if spec.lora_r:
+            raise ConfigError("backbone.audio 'silero' is frozen whole (its features are cached "
+                              "for training); set backbone.lora_r: 0")
+        if spec.audio_checkpoint is None:
+            vad, info = SileroVAD(), "Silero VAD (random init)"
+        else:
+            vad, info = load_silero(spec.audio_checkpoint)
+        freeze_with_lora(vad, None)
+        enc = SileroFrontEnd(vad, hop)
+        return AdaptedEncoder(enc, enc.dim, dim, [vad], hop, info)
     raise ConfigError(f"backbone.audio {spec.audio!r} is not an audio backbone")
 
 

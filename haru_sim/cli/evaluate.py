@@ -175,11 +175,19 @@ def register(subparsers) -> None:
     s.add_argument("--mediator", default="mmvap", help="predictive agent")
     s.add_argument("--reactive-thresholds", default=None,
                    help="silence_threshold_s values (default 0.5,1,1.5,2,2.5,3,4)")
-    s.add_argument("--mediator-param", default="silence_s", choices=("silence_s", "quiet_max_p_now"),
+    s.add_argument("--mediator-param", default="silence_s",
+                   choices=("silence_s", "quiet_max_p_now", "quiet_min_p_silence"),
                    help="which mediator threshold the trade-off sweeps (default silence_s)")
     s.add_argument("--mediator-thresholds", default=None,
                    help="its values (default silence_s 0.25,...,3; quiet_max_p_now 0.55,...,1)")
     s.add_argument("--latencies", default=None, help="perception latencies in s (default 0..1)")
+    s.add_argument("--family", dest="families", action="append", default=[],
+                   metavar="AGENT:PARAM=V1,V2",
+                   help="another agent's threshold family on the trade-off (repeatable), e.g. "
+                        "last_speaker:silence_threshold_s=1,1.5,2")
+    s.add_argument("--matched-recall", default=None,
+                   help="recalls to compare the families at (default: the top of the range "
+                        "they share)")
     # Curves choose operating points: they are drawn on validation; only the final table reads test.
     _common(s, "out/sweep", split="validation")
     s.set_defaults(func=_sweep)
@@ -231,7 +239,8 @@ def _sweep(args: argparse.Namespace) -> int:
         mediator_param=args.mediator_param,
         latencies=latencies if latencies is not None else sw.LATENCIES,
         max_dialogues=args.max_dialogues, progress=not args.no_progress, engine=args.engine,
-        windows=args.windows, max_windows=args.max_windows)
+        windows=args.windows, max_windows=args.max_windows, families=args.families,
+        matched_recalls=_floats(args.matched_recall, "--matched-recall"))
     for row in result.tradeoff:
         print(f"{row['agent']:>10} {row['param']}={row['threshold']:<5g} "
               f"latency={_f(row['intervention_latency_s'])} inappropriate={_f(row['inappropriate_rate'])} "
@@ -240,6 +249,23 @@ def _sweep(args: argparse.Namespace) -> int:
         print(f"{row['agent']:>10} latency={row['perception_latency_s']:<5g} "
               f"gaze_correctness={_f(row['gaze_correctness'])} "
               f"shift_latency={_f(row['shift_latency_median_s'])}")
+    if result.points:
+        from dataclasses import asdict
+
+        from haru_sim.video.plots import plot_recall_curves
+
+        result.paths["recall_curves_png"] = plot_recall_curves(
+            [p.row() for p in result.points], [asdict(m) for m in result.matched],
+            args.out + "/recall_curves.png")
+        for p in result.points:
+            print(f"{p.agent:>14} {p.param}={p.threshold:<5g} recall={_f(p.recall)} "
+                  f"({p.covered_opportunities:g}/{p.opportunities:g}) inappropriate="
+                  f"{_f(p.rate('inappropriate_rate'))} ({p.inappropriate:g}/{p.interventions:g})"
+                  f" pre_empted/min={_f(p.rate('pre_empted_per_min'))}")
+    if result.matched:
+        from haru_sim.evaluation.matched import matched_markdown
+
+        print(matched_markdown(result.matched))
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,13 @@ from haru_sim.evaluation.evaluate import (
     run_specs,
     select_dialogues,
 )
+from haru_sim.evaluation.matched import (
+    CurvePoint,
+    MatchedRow,
+    curve_points,
+    matched_markdown,
+    matched_recall,
+)
 from haru_sim.evaluation.runner import run_episode
 from haru_sim.evaluation.spec import SpecResolver
 from haru_sim.evaluation.windows import plan_windows
@@ -49,7 +56,9 @@ REACTIVE_THRESHOLDS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0)
 MEDIATOR_THRESHOLDS: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
 #: Grids for the other mediator parameter that gates prompts: the "nobody will speak" bound.
 QUIET_THRESHOLDS: tuple[float, ...] = (0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0)
-MEDIATOR_PARAMS = ("silence_s", "quiet_max_p_now")
+#: ... and for the model's own "nobody speaks in the next 1.2 s" probability (a lower bound).
+P_SILENCE_THRESHOLDS: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+MEDIATOR_PARAMS = ("silence_s", "quiet_max_p_now", "quiet_min_p_silence")
 LATENCIES: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0)
 RESULTS = "sweep_results.jsonl"
 
@@ -59,6 +68,9 @@ class SweepResult:
     tradeoff: list[dict[str, Any]]
     latency: list[dict[str, Any]]
     paths: dict[str, Path] = field(default_factory=dict)
+    points: list[CurvePoint] = field(default_factory=list)  # the recall curves
+    matched: list[MatchedRow] = field(default_factory=list)  # rates at matched recall
+    matched_recalls: list[float] = field(default_factory=list)
 
 
 def _median(values: Sequence[float | None]) -> float | None:
@@ -106,8 +118,8 @@ def _mediator_params(agent: str, param: str, threshold: float,
         raise ConfigError(f"mediator sweep parameter {param!r}; valid: {list(MEDIATOR_PARAMS)}")
     if not hasattr(cfg, param):
         raise ConfigError(f"agent {agent!r} has no {param} to sweep")
-    if param == "quiet_max_p_now":
-        return {"quiet_max_p_now": threshold}
+    if param in ("quiet_max_p_now", "quiet_min_p_silence"):
+        return {param: threshold}
     ratio = cfg.dominance_silence_s / cfg.silence_s if cfg.silence_s > 0 else 0.5
     return {"silence_s": threshold, "dominance_silence_s": threshold * ratio}
 
@@ -120,18 +132,33 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
           latencies: Sequence[float] = LATENCIES, max_dialogues: int | None = None,
           progress: bool = True, episode_fn: EpisodeFn = run_episode,
           dialogues: Sequence[str] | None = None, engine: str | Engine | None = None,
-          windows: str = "disjoint", max_windows: int | None = None) -> SweepResult:
+          windows: str = "disjoint", max_windows: int | None = None,
+          families: Sequence[str | tuple[str, str, Sequence[float]]] = (),
+          matched_recalls: Sequence[float] | None = None, n_boot: int = 2000) -> SweepResult:
+    """The curves (module doc) on ``split`` (validation from the CLI). ``families``: more
+    agents' threshold families for the trade-off, ``"AGENT:PARAM=V1,V2"`` or ``(agent,
+    param, values)``; the rates at matched recall (:mod:`haru_sim.evaluation.matched`) are
+    read at ``matched_recalls`` (default: the top of the recall range all families share)."""
     overrides = dict(overrides or {})
     if "perception_latency_s" in overrides and latencies:
         raise ConfigError("perception_latency_s is swept; do not --set it")
     seeds = check_seeds(seeds)
     if mediator_thresholds is None:
-        mediator_thresholds = QUIET_THRESHOLDS if mediator_param == "quiet_max_p_now" else MEDIATOR_THRESHOLDS
+        mediator_thresholds = {"quiet_max_p_now": QUIET_THRESHOLDS,
+                               "quiet_min_p_silence": P_SILENCE_THRESHOLDS}.get(
+                                   mediator_param, MEDIATOR_THRESHOLDS)
+    families = [parse_family(f) if isinstance(f, str) else tuple(f) for f in families]
+    for _, _, values in families:
+        _check_values("families", values)
     _check_values("reactive_thresholds", reactive_thresholds)
     _check_values("mediator_thresholds", mediator_thresholds)
     _check_values("latencies", latencies)
     resolver = SpecResolver()
-    names = {a: resolver.agent(a).name for a in (reactive, mediator)}  # unknown agents fail here
+    # unknown agents (and parameters) fail here, before any episode
+    names = {a: resolver.agent(a).name for a in (reactive, mediator, *(f[0] for f in families))}
+    for agent, param, values in families:
+        for v in values:
+            resolver.agent(agent, {param: v})
     _mediator_params(mediator, mediator_param,
                      mediator_thresholds[0] if mediator_thresholds else 1.0, resolver)
     dialogues = select_dialogues(dialogues, max_dialogues, preset=preset, corpus=corpus,
@@ -148,6 +175,11 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
         groups.append(("tradeoff", mediator, mediator_param, th, build_specs(
             [mediator], dialogues, seeds, overrides=overrides, tag=f"tradeoff:{th}",
             agent_params=_mediator_params(mediator, mediator_param, th, resolver), **common)))
+    for agent, param, values in families:
+        for th in values:
+            groups.append(("tradeoff", agent, param, th, build_specs(
+                [agent], dialogues, seeds, overrides=overrides, tag=f"tradeoff:{th}",
+                agent_params={param: th}, **common)))
     for lat in latencies:
         for agent in (reactive, mediator):
             groups.append(("latency", agent, "perception_latency_s", lat, build_specs(
@@ -172,13 +204,42 @@ def sweep(preset: str = "default", corpus: str | None = None, split: str = "test
         else:
             latency.append({"agent": name, "perception_latency_s": value, "response": mode,
                             **latency_point(recs)})
+    fams: dict[str, list[tuple[float, list[dict]]]] = {}
+    params: dict[str, str] = {}
+    for curve, agent, param, value, group in groups:
+        if curve == "tradeoff":
+            fams.setdefault(names[agent], []).append((value, [by_key[s.key] for s in group]))
+            params[names[agent]] = param
+    points = curve_points(fams, params)
+    matched, targets = (matched_recall(fams, targets=matched_recalls, n_boot=n_boot)
+                        if len(fams) > 0 else ([], []))
     paths = {"tradeoff_csv": write_rows_csv(tradeoff, out / "tradeoff.csv"),
-             "latency_csv": write_rows_csv(latency, out / "latency.csv")}
+             "latency_csv": write_rows_csv(latency, out / "latency.csv"),
+             "recall_curves_csv": write_rows_csv([p.row() for p in points],
+                                                 out / "recall_curves.csv"),
+             "matched_csv": write_rows_csv([asdict(r) for r in matched],
+                                           out / "matched_recall.csv")}
+    (out / "matched_recall.md").write_text(matched_markdown(matched))
+    paths["matched_md"] = out / "matched_recall.md"
     if tradeoff:
         paths["tradeoff_png"] = plot_tradeoff(tradeoff, out / "tradeoff.png")
     if latency:
         paths["latency_png"] = plot_latency(latency, out / "latency.png")
-    return SweepResult(tradeoff, latency, paths)
+    return SweepResult(tradeoff, latency, paths, points, matched, targets)
+
+
+def parse_family(text: str) -> tuple[str, str, list[float]]:
+    """``"AGENT:PARAM=V1,V2,..."`` -> ``(agent, param, values)``, else a ConfigError."""
+    agent, sep, rest = text.partition(":")
+    param, sep2, values = rest.partition("=")
+    try:
+        vals = [float(v) for v in values.split(",") if v.strip()]
+    except ValueError:
+        vals = []
+    if not (sep and sep2 and agent.strip() and param.strip() and vals):
+        raise ConfigError(f"--family expects AGENT:PARAM=V1,V2,..., got {text!r}",
+                          field="--family")
+    return agent.strip(), param.strip(), vals
 
 
 def _check_values(option: str, values: Sequence[float]) -> None:

@@ -11,7 +11,10 @@ From ``haru-sim evaluate`` (``summary.json``, see :mod:`haru_sim.evaluation.repo
   against the spread behind it.
 
 From ``haru-sim sweep`` (``tradeoff.csv``, ``latency.csv``): ``tradeoff.png`` and
-``latency.png``, redrawn by :mod:`haru_sim.evaluation.sweep`'s own plotting functions.
+``latency.png``, redrawn by :mod:`haru_sim.evaluation.sweep`'s own plotting functions; and
+(``recall_curves.csv``, ``matched_recall.csv``) ``recall_curves.png``: each agent's threshold
+family as inappropriate rate and pre-empted onsets per minute against mediation recall, with
+the rates at matched recall and their 95 % intervals (:mod:`haru_sim.evaluation.matched`).
 """
 
 from __future__ import annotations
@@ -154,6 +157,48 @@ def plot_per_dialogue(records: list[dict[str, Any]], path: str | Path,
     return _save(fig, path)
 
 
+def plot_recall_curves(points: list[dict[str, Any]], matched: list[dict[str, Any]],
+                       path: str | Path, *, title: str | None = None) -> Path:
+    """Two panels against mediation recall: the inappropriate rate and pre-empted onsets per
+    minute of each agent's threshold family (a point per threshold, labelled), and at each
+    matched recall a dashed line with every agent's value and interval."""
+    plt = _pyplot()
+    agents = list(dict.fromkeys(p["agent"] for p in points))
+    colors = _colors(agents)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+    for ax, rate, label in ((axes[0], "inappropriate_rate", "inappropriate / interventions"),
+                            (axes[1], "pre_empted_per_min", "pre-empted onsets per minute")):
+        for agent in agents:
+            pts = sorted((p for p in points if p["agent"] == agent
+                          and p.get("mediation_recall") is not None and p.get(rate) is not None),
+                         key=lambda p: p["mediation_recall"])
+            if not pts:
+                continue
+            x = [p["mediation_recall"] for p in pts]
+            y = [p[rate] for p in pts]
+            ax.plot(x, y, marker="o", color=colors[agent],
+                    label=f"{agent} ({pts[0].get('param', '')})")
+            for p, xi, yi in zip(pts, x, y, strict=True):
+                ax.annotate(f"{p['threshold']:g}", (xi, yi), textcoords="offset points",
+                            xytext=(3, 3), fontsize=6, color=colors[agent])
+        for m in (r for r in matched if r["rate"] == rate and r.get("value") is not None):
+            ax.axvline(m["recall"], color="grey", ls="--", lw=0.8)
+            c = colors.get(m["agent"], "black")
+            lo, hi = m.get("low"), m.get("high")
+            err = None if lo is None or hi is None else [[m["value"] - lo], [hi - m["value"]]]
+            ax.errorbar([m["recall"]], [m["value"]], yerr=err, fmt="s", color=c, capsize=4,
+                        ms=5, alpha=0.8)
+        ax.set_xlabel("mediation recall (covered / opportunities)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
+    fig.suptitle(title or "Threshold families at matched recall (squares: 95 % cluster "
+                          "bootstrap)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def _save(fig, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -214,6 +259,13 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
             if rows:
                 dst.mkdir(parents=True, exist_ok=True)
                 written.append(plot(rows, dst / f"{name}.png"))
+    curves, matched = src / "recall_curves.csv", src / "matched_recall.csv"
+    if curves.is_file():
+        points = _read_csv(curves)
+        if points:
+            written.append(plot_recall_curves(
+                points, _read_csv(matched) if matched.is_file() else [],
+                dst / "recall_curves.png"))
     if not written:
         raise ConfigError(f"{src}: found neither summary.json (haru-sim evaluate) nor "
                           "tradeoff.csv / latency.csv (haru-sim sweep)")

@@ -222,11 +222,19 @@ def test_cli_evaluate_and_sweep(tiny_corpus, tmp_path):
     for name in ("summary.md", "summary.csv", "summary.json", "results.jsonl"):
         assert (tmp_path / "ev" / name).is_file()
     assert main(["sweep", "--out", str(tmp_path / "sw"), "--reactive-thresholds", "1,2",
-                 "--mediator-thresholds", "1", "--latencies", "0,0.5", *common]) == 0
-    for name in ("tradeoff.png", "tradeoff.csv", "latency.png", "latency.csv"):
+                 "--mediator-thresholds", "1", "--latencies", "0,0.5",
+                 "--family", "last_speaker:silence_threshold_s=1.5", *common]) == 0
+    for name in ("tradeoff.png", "tradeoff.csv", "latency.png", "latency.csv",
+                 "recall_curves.csv", "recall_curves.png", "matched_recall.csv",
+                 "matched_recall.md"):
         assert (tmp_path / "sw" / name).stat().st_size > 0
     with (tmp_path / "sw" / "tradeoff.csv").open() as fh:
-        assert len(list(csv.DictReader(fh))) == 3
+        assert len(list(csv.DictReader(fh))) == 4
+    with (tmp_path / "sw" / "recall_curves.csv").open() as fh:
+        curve = list(csv.DictReader(fh))
+    assert [(r["agent"], float(r["threshold"])) for r in curve] == [
+        ("reactive", 1.0), ("reactive", 2.0), ("mmvap", 1.0), ("last_speaker", 1.5)]
+    assert all(float(r["opportunities"]) >= float(r["covered_opportunities"]) for r in curve)
     # Bad input: one clear error, exit status 2.
     assert main(["evaluate", "--agents", "reactive", "--out", str(tmp_path / "bad"), *common,
                  "--set", "no_such_param=1"]) == 2
@@ -240,6 +248,7 @@ def test_sweep_mediator_parameters():
     p = _mediator_params("mmvap", "silence_s", 2.0)
     assert p == {"silence_s": 2.0, "dominance_silence_s": pytest.approx(1.0)}  # 0.6 / 1.2 kept
     assert _mediator_params("mmvap", "quiet_max_p_now", 0.8) == {"quiet_max_p_now": 0.8}
+    assert _mediator_params("mmvap", "quiet_min_p_silence", 0.7) == {"quiet_min_p_silence": 0.7}
     with pytest.raises(ConfigError, match="valid"):
         _mediator_params("mmvap", "hangover_s", 0.1)
     with pytest.raises(ConfigError, match="no silence_s"):

@@ -41,7 +41,10 @@ future, calibrated from its simulated bin probabilities, the heuristic as stated
   see :class:`OraclePerception` and :func:`future_without_robot`.
 - ``"va_only"``: from voice activity alone. With ``model`` (an MM-VAP "va" variant, e.g. the
   Switchboard model) its outputs over the dialogue's true voice activity (the model is causal,
-  so one offline pass equals streaming). Without a model, a fixed history heuristic, exactly:
+  so one offline pass equals streaming), run once per dialogue and model: the rows are cached
+  in process and on disk (:class:`DialogueRowCache`, keyed by the model file's and the
+  dialogue's digests), so a dialogue's later episodes (each in a fresh env, as the evaluation
+  makes them) only index them. Without a model, a fixed history heuristic, exactly:
   ``va_prob`` = the current frame's true activity; ``p_now`` = exponential moving averages of
   each person's activity with time constant 0.3 s, normalised over the two (0.5 / 0.5 when the
   sum is below 1e-3); ``p_future`` the same with time constant 1.5 s; ``p_bc`` = 0;
@@ -78,6 +81,7 @@ frames, which is what is done (the tests check that the two agree).
 
 from __future__ import annotations
 
+import weakref
 from collections import OrderedDict, deque
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -93,6 +97,7 @@ from haru_sim.mediation.contract import (
     ANNOTATION_RATE_KEY,
     CLEAN_SNR_DB,
     NEUTRAL_VAP_ROW,
+    P_SILENCE_BINS,
     QUALITY_BLOCK,
     VAP_BLOCK,
     vap_row_block,
@@ -148,14 +153,117 @@ def delay_rows(rows: np.ndarray, delay: int, fill: np.ndarray = NEUTRAL_VAP_ROW)
 
 
 class _LRU(OrderedDict):
+    def __init__(self, size: int = _CACHE_SIZE):
+        super().__init__()
+        self.size = size
+
     def get_or(self, key, make):
         if key in self:
             self.move_to_end(key)
             return self[key]
         value = self[key] = make()
-        while len(self) > _CACHE_SIZE:
+        while len(self) > self.size:
             self.popitem(last=False)
         return value
+
+
+# ---- the per-dialogue cache of model outputs -------------------------------------------------
+#: ``"memory"``: keep the model modes' per-dialogue rows in process only (no files written).
+PERCEPTION_CACHE_ENV = "HARU_SIM_PERCEPTION_CACHE"
+#: Bumped when the rows a model gives a dialogue change meaning (a new column, another
+#: computation), so that no older file is read as a newer one.
+ROWS_CACHE_VERSION = 1
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (a model file: its identity in the cache)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def dialogue_digest(dialogue: Dialogue) -> str:
+    """SHA-256 of what a VA-only model reads of a dialogue: its id, duration and voice activity."""
+    import hashlib
+
+    h = hashlib.sha256(f"{dialogue.id}\0{dialogue.duration!r}".encode())
+    for seg in dialogue.va:
+        h.update(np.ascontiguousarray(seg, np.float64).tobytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+class DialogueRowCache:
+    """The VAP rows a model gives each whole dialogue, so that only a dialogue's first episode
+    runs the model (the evaluation builds a fresh environment for every episode).
+
+    Two levels: an in-process LRU of ``size`` dialogues shared by every environment of the
+    process, and, for models loaded from a file, one ``.npz`` per (model file digest,
+    dialogue digest) under ``<cache_root>/perception/`` (:func:`haru_sim.paths.cache_root`;
+    ``$HARU_SIM_PERCEPTION_CACHE=memory`` turns the files off), shared by processes and runs.
+    A file is written atomically and read only when its stored key matches; an unreadable one
+    is recomputed. Keys include :data:`ROWS_CACHE_VERSION` and ``P_SILENCE_BINS``.
+    """
+
+    def __init__(self, size: int = 32):
+        self.memory = _LRU(size)
+
+    def forget(self, model_key: str) -> None:
+        """Drop the in-process rows of ``model_key`` (a model object that no longer exists)."""
+        for key in [k for k in self.memory if k[1] == model_key]:
+            del self.memory[key]
+
+    def folder(self) -> Path | None:
+        import os
+
+        if os.environ.get(PERCEPTION_CACHE_ENV, "").strip().lower() == "memory":
+            return None
+        from haru_sim.paths import cache_root
+
+        return cache_root() / "perception"
+
+    def get(self, mode: str, model_key: str, dialogue: Dialogue, make) -> np.ndarray:
+        """The rows of ``dialogue`` under ``model_key`` (``"file:<sha256>"`` for a model file:
+        cached on disk too; anything else in process only), made by ``make()`` on a miss."""
+        key = (f"{mode}-v{ROWS_CACHE_VERSION}-s{P_SILENCE_BINS}", model_key,
+               dialogue_digest(dialogue))
+        return self.memory.get_or(key, lambda: self._disk(key, make))
+
+    def _disk(self, key: tuple[str, str, str], make) -> np.ndarray:
+        folder = self.folder()
+        if folder is None or not key[1].startswith("file:"):
+            return make()
+        import os
+        import re
+
+        stem = key[0] + "-" + key[1][5:21]
+        path = folder / stem / (re.sub(r"[^A-Za-z0-9._@-]", "_", key[2][:24]) + ".npz")
+        stored = "|".join(key)
+        if path.is_file():
+            try:
+                with np.load(path) as z:
+                    if str(z["key"]) == stored:
+                        return z["rows"]
+            except (OSError, ValueError, KeyError, EOFError):
+                pass  # unreadable or foreign: recompute and replace it
+        rows = make()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+            with tmp.open("wb") as fh:
+                np.savez_compressed(fh, rows=rows, key=np.array(stored))
+            os.replace(tmp, path)
+        except OSError:
+            pass  # a read-only cache folder: the rows are still right, only not kept
+        return rows
+
+
+#: Shared by every environment of the process.
+MODEL_ROWS = DialogueRowCache()
 
 
 class Perception:
@@ -417,13 +525,13 @@ class VAOnlyPerception(Perception):
     def __init__(self, model: Any = None, **kw: Any):
         super().__init__(**kw)
         self.model = _load_model(model) if model is not None else None
+        self.model_key = _model_key(model, self.model)
         if self.model is not None:
             c = self.model.config
             if c.use_audio or c.use_face or not c.use_va:
                 raise ConfigError("perception='va_only' needs a voice-activity-only MM-VAP "
                                   "(the 'va' variant: use_audio=False, use_face=False, use_va=True)")
             self.frame_hz = float(c.frame_hz)
-        self._cache = _LRU()
 
     def _outputs(self, dialogue: Dialogue) -> np.ndarray:
         from haru_sim.vap.evaluate import model_outputs
@@ -437,7 +545,7 @@ class VAOnlyPerception(Perception):
         d = episode.dialogue
         f0, n = self.start_frame(episode), self.n_frames(episode)
         if self.model is not None:
-            rows = self._cache.get_or(d.id, lambda: self._outputs(d))
+            rows = MODEL_ROWS.get(self.mode, self.model_key, d, lambda: self._outputs(d))
         else:
             va = d.va_frames(self.frame_hz)
             rows = va_history_rows(va[f0:f0 + n], self.frame_hz)
@@ -502,17 +610,44 @@ class CalibratedPerception(Perception):
 
 
 # ---- live model ----------------------------------------------------------------------------
-def _load_model(model: Any):
-    from haru_sim.vap.model import MMVAP, load_model
-
-    if isinstance(model, MMVAP):
-        return model.eval()
+def _model_path(model: Any) -> Path:
     from haru_sim.env.config import resolve_path
 
     path = resolve_path(model)
     if not path.is_file():
         raise ConfigError(f"{path}: MM-VAP model file not found")
-    return load_model(path)[0].eval()
+    return path
+
+
+def _load_model(model: Any):
+    from haru_sim.vap.model import MMVAP, load_model
+
+    if isinstance(model, MMVAP):
+        return model.eval()
+    return load_model(_model_path(model))[0].eval()
+
+
+_FILE_DIGESTS = _LRU(16)
+_WATCHED: weakref.WeakSet = weakref.WeakSet()
+
+
+def _model_key(model: Any, loaded: Any) -> str:
+    """The cache identity of a model: ``file:<sha256>`` of its file (digested once per file
+    version), or, for a model object, its id in this process (the cache holds no file then)."""
+    if model is None:
+        return "none"
+    from haru_sim.vap.model import MMVAP
+
+    if isinstance(model, MMVAP):
+        key = f"object:{id(loaded)}"
+        if loaded not in _WATCHED:  # an id is reused once the object is gone: forget its rows
+            _WATCHED.add(loaded)
+            weakref.finalize(loaded, MODEL_ROWS.forget, key)
+        return key
+    path = _model_path(model)
+    st = path.stat()
+    return "file:" + _FILE_DIGESTS.get_or((str(path.resolve()), st.st_mtime_ns, st.st_size),
+                                          lambda: file_digest(path))
 
 
 def add_noise(audio: np.ndarray, va: np.ndarray, hop: int, snr_db: float,

@@ -28,6 +28,17 @@ EPISODE_S = 4.0
 VAP = flat_slice("vap")
 
 
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """The tiny models' small ops run far faster on one thread of a shared 2-core machine."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture
 def env_factory(tiny_corpus, tiny_annotations, tiny_model_path):
     def make(**kw) -> HaruMediationEnv:
@@ -398,3 +409,67 @@ def test_live_face_dropout_follows_the_episode_frame_not_the_mapped_one(tiny_cor
     # The quality block reports the same frames dropped (at episode time).
     for k in (10, 37, 80):
         assert p.face_dropped((k + 1) / 25) == tuple(bool(x) for x in p._face_drop[k])
+
+
+# ---- va_only: the per-dialogue model outputs are cached ----------------------------------------
+def test_va_only_model_runs_once_per_dialogue_across_envs_and_processes(tiny_corpus, tmp_path,
+                                                                        monkeypatch):
+    import torch
+
+    import haru_sim.vap.evaluate as vap_evaluate
+    from haru_sim.env import perception as P
+    from haru_sim.vap.model import save_model
+
+    monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(P, "MODEL_ROWS", P.DialogueRowCache())
+    calls = []
+    real = vap_evaluate.model_outputs
+    monkeypatch.setattr(vap_evaluate, "model_outputs",
+                        lambda m, d, **kw: calls.append(d.id) or real(m, d, **kw))
+    model_file = tmp_path / "va.pt"
+    save_model(_tiny_va_model(), model_file)
+    d = tiny_corpus["tiny-0"]
+
+    def episode(start_s, dialogue=d):
+        p = P.VAOnlyPerception(str(model_file))  # a new env's perception, as evaluate makes
+        p.reset(Episode(dialogue, start_s, EPISODE_S), np.random.default_rng(0))
+        return p.rows.copy()
+
+    first = episode(2.0)
+    assert calls == ["tiny-0"]
+    np.testing.assert_array_equal(episode(2.0), first)  # the second episode: no model run
+    episode(6.0)  # another window of the same dialogue
+    assert calls == ["tiny-0"]
+    episode(2.0, tiny_corpus["tiny-1"])
+    assert calls == ["tiny-0", "tiny-1"]
+    # A new process (an empty in-process cache) reads the files instead.
+    monkeypatch.setattr(P, "MODEL_ROWS", P.DialogueRowCache())
+    np.testing.assert_array_equal(episode(2.0), first)
+    assert calls == ["tiny-0", "tiny-1"]
+    assert len(list((tmp_path / "cache" / "perception").rglob("*.npz"))) == 2
+    # Another model file (other weights) is another key; "memory" writes no file.
+    with torch.no_grad():
+        other = _tiny_va_model()
+        next(other.parameters()).add_(1.0)
+    save_model(other, model_file)
+    monkeypatch.setenv("HARU_SIM_PERCEPTION_CACHE", "memory")
+    assert not np.array_equal(episode(2.0), first)
+    assert calls == ["tiny-0", "tiny-1", "tiny-0"]
+    assert len(list((tmp_path / "cache" / "perception").rglob("*.npz"))) == 2
+
+
+def test_va_only_cache_never_mixes_model_objects(tiny_corpus):
+    import gc
+
+    from haru_sim.env import perception as P
+
+    d = tiny_corpus["tiny-0"]
+    rows = []
+    for _ in range(2):  # the second model may reuse the first one's id once it is gone
+        p = P.VAOnlyPerception(_tiny_va_model())
+        p.reset(Episode(d, 2.0, EPISODE_S), np.random.default_rng(0))
+        rows.append(p.rows.copy())
+        del p
+        gc.collect()
+    np.testing.assert_array_equal(rows[0], rows[1])  # same seed, same weights, same rows
+    assert not any(k[1].startswith("object:") for k in P.MODEL_ROWS.memory)

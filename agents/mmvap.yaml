@@ -47,6 +47,11 @@ params:
   quiet_max_p_future: 0.9
   # ... and the model's p_silence (P(nobody speaks in the next 1.2 s, enough for a 1 s
   # prompt), from the 256-state distribution) at least this: "more likely silent than not".
+  # On the demo corpus's validation split (synth_eval, shipped audio+face model; frames >= 0.6 s
+  # into a silence) p_silence tells "nobody starts within 1 s" with AUC 0.81 (max p_now 0.79,
+  # max p_future 0.48); >= 0.5 keeps 76 % of those frames and 24 % of the others, and with the
+  # two bounds above 73 % / 24 % (the bounds alone: 81 % / 30 %).
+  # `python benchmarks/p_silence_validation.py --corpus corpora/synth_eval`
   quiet_min_p_silence: 0.5
   # Seconds of mutual silence (with a quiet prediction) before prompting the less talkative
   # person. The scorer's long-silence opportunity is 2.5 s; a prompt needs 1 s of it to run.

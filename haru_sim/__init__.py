@@ -26,4 +26,5 @@ import gymnasium as _gymnasium  # noqa: E402
 from haru_sim.mediation.contract import ENV_ID  # noqa: E402
 
 if ENV_ID not in _gymnasium.registry:
-    _gymnasium.register(id=ENV_ID, entry_point="haru_sim.env.mediation_env:HaruMediationEnv")
+    _gymnasium.register(id=ENV_ID, entry_point="haru_sim.env.mediation_env:HaruMediationEnv",
+                        vector_entry_point="haru_sim.env.vector:MediationVectorEnv")

@@ -30,6 +30,7 @@ from haru_sim.mediation.contract import (
     OBS_BLOCKS,
     decode_discrete,
 )
+from haru_sim.mediation.scoring import GroundTruth, ScoringConfig
 from haru_sim.robot.config import JOINTS
 
 WINDOW_GRID_S = 0.2  # window starts: whole 50 Hz frames, 25 fps face frames and 20 Hz steps
@@ -54,6 +55,49 @@ def action_space(action_mode: str) -> spaces.Space:
     if action_mode == "discrete":
         return spaces.Discrete(int(np.prod(ACTION_NVEC)))
     return spaces.Box(-1.0, 1.0, shape=(JOINT_ACTION_SIZE,), dtype=np.float32)
+
+
+def draw_episode(config: EnvConfig, source: DialogueSource, rng: np.random.Generator,
+                 options: dict | None = None) -> tuple[Episode, int]:
+    """The episode a reset starts and its number of control steps: a dialogue of the split
+    drawn with ``rng`` (or ``dialogue_id``), a window of ``episode_seconds`` starting on a
+    0.2 s grid (or at ``start_s``). Shared by the single and the vectorised environment."""
+    cfg, opts = config, dict(options or {})
+    unknown = sorted(set(opts) - set(RESET_OPTIONS))
+    if unknown:
+        raise ConfigError(f"unknown reset option(s) {', '.join(map(str, unknown))}; valid: "
+                          f"{', '.join(RESET_OPTIONS)}")
+    did = opts.get("dialogue_id", cfg.dialogue_id)
+    if did is None:
+        did = source.ids[int(rng.integers(len(source.ids)))]
+    d = source.get(did)
+    if cfg.episode_seconds is None:
+        length = d.duration
+    elif cfg.episode_seconds > d.duration + 1e-9:
+        raise ConfigError(f"episode_seconds={cfg.episode_seconds:g} is longer than dialogue "
+                          f"{d.id!r} of corpus {source.name} ({d.duration:.2f} s); "
+                          "choose a shorter episode_seconds, or null for whole dialogues")
+    else:
+        length = cfg.episode_seconds
+    n = int(math.floor(length / cfg.dt + 1e-9))
+    length = n * cfg.dt
+    if "start_s" in opts:
+        start = float(opts["start_s"])
+        if not 0 <= start <= d.duration - length + 1e-9:
+            raise ConfigError(f"start_s={start} outside [0, {d.duration - length:.2f}]")
+    else:
+        slots = int(math.floor((d.duration - length) / WINDOW_GRID_S + 1e-9))
+        start = int(rng.integers(slots + 1)) * WINDOW_GRID_S
+    return Episode(d, start, length), n
+
+
+def episode_truth(config: EnvConfig, episode: Episode, n_steps: int,
+                  scoring: ScoringConfig) -> GroundTruth:
+    """The ground truth an episode's task reads: open loop the window's, closed loop the
+    recording's from the window start (:func:`~haru_sim.env.task.recording_truth`)."""
+    if config.closed_loop:  # the recording to its end: the people's poses and perception too
+        return recording_truth(episode, n_steps, config.control_hz, scoring)
+    return window_truth(episode, n_steps, config.control_hz, scoring)
 
 
 class HaruMediationEnv(gym.Env, EzPickle):
@@ -252,37 +296,10 @@ class HaruMediationEnv(gym.Env, EzPickle):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        cfg, rng, opts = self.config, self.np_random, dict(options or {})
-        unknown = sorted(set(opts) - set(RESET_OPTIONS))
-        if unknown:
-            raise ConfigError(f"unknown reset option(s) {', '.join(map(str, unknown))}; valid: "
-                              f"{', '.join(RESET_OPTIONS)}")
-        did = opts.get("dialogue_id", cfg.dialogue_id)
-        if did is None:
-            did = self.dialogue_ids[int(rng.integers(len(self.dialogue_ids)))]
-        d = self.source.get(did)
-        if cfg.episode_seconds is None:
-            length = d.duration
-        elif cfg.episode_seconds > d.duration + 1e-9:
-            raise ConfigError(f"episode_seconds={cfg.episode_seconds:g} is longer than dialogue "
-                              f"{d.id!r} of corpus {self.source.name} ({d.duration:.2f} s); "
-                              "choose a shorter episode_seconds, or null for whole dialogues")
-        else:
-            length = cfg.episode_seconds
-        n = int(math.floor(length / self.dt + 1e-9))
-        length = n * self.dt
-        if "start_s" in opts:
-            start = float(opts["start_s"])
-            if not 0 <= start <= d.duration - length + 1e-9:
-                raise ConfigError(f"start_s={start} outside [0, {d.duration - length:.2f}]")
-        else:
-            slots = int(math.floor((d.duration - length) / WINDOW_GRID_S + 1e-9))
-            start = int(rng.integers(slots + 1)) * WINDOW_GRID_S
-        self._episode = Episode(d, start, length)
-        if cfg.closed_loop:  # the recording to its end: the people's poses and perception too
-            truth = recording_truth(self._episode, n, cfg.control_hz, self.scoring_config)
-        else:
-            truth = window_truth(self._episode, n, cfg.control_hz, self.scoring_config)
+        cfg, rng = self.config, self.np_random
+        self._episode, n = draw_episode(cfg, self.source, rng, options)
+        d, start = self._episode.dialogue, self._episode.start_s
+        truth = episode_truth(cfg, self._episode, n, self.scoring_config)
         sensed = self.physics.start_episode(d, start, truth.n, self.dt)
         self.task.reset(self._episode, truth, rng, sensed, gaze_target=self.physics.target,
                         n_steps=n)

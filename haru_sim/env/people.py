@@ -118,8 +118,9 @@ class PeopleAnimator:
         self._closed_jaw_quat = np.zeros((0, 2, 4))  # per step, the jaws closed
 
     def pose_tracks(self, dialogue: Dialogue, start_s: float, n_steps: int,
-                    dt: float) -> list[dict[str, np.ndarray]]:
-        """Per person ``{"yaw_from_partner", "pitch_down", "roll", "jaw"}``, ``(n_steps,)`` each."""
+                    dt: float, *, jaw: bool = True) -> list[dict[str, np.ndarray]]:
+        """Per person ``{"yaw_from_partner", "pitch_down", "roll", "jaw"}``, ``(n_steps,)`` each
+        (``jaw=False``: the heads only, the jaw closed; no audio is read)."""
         times = start_s + np.arange(n_steps) * dt
         rate = 1.0 / dt
         va = [np.zeros(n_steps, bool), np.zeros(n_steps, bool)]
@@ -129,18 +130,20 @@ class PeopleAnimator:
         audio = None
         needs_audio = any("mouth_open" not in (dialogue.cues[k] if k < len(dialogue.cues) else {})
                           for k in (0, 1))
-        if dialogue.audio is not None and needs_audio:  # the envelope drives a jaw
+        if dialogue.audio is not None and needs_audio and jaw:  # the envelope drives a jaw
             audio = dialogue.audio.read(start_s, start_s + n_steps * dt + dt)
         tracks = []
         for k in (0, 1):
             cues = dialogue.cues[k] if k < len(dialogue.cues) else {}
-            if "mouth_open" in cues:
+            if not jaw:
+                jaw_open = np.zeros(n_steps)
+            elif "mouth_open" in cues:
                 c = cues["mouth_open"]
-                jaw = _sample(c.values, c.rate, times)[:, 0]
+                jaw_open = _sample(c.values, c.rate, times)[:, 0]
             elif audio is not None:
-                jaw = _envelope(audio[k], times, dialogue.audio.sample_rate, start_s)
+                jaw_open = _envelope(audio[k], times, dialogue.audio.sample_rate, start_s)
             else:
-                jaw = np.where(va[k], 0.35 + 0.25 * np.abs(np.sin(2 * np.pi * 3.0 * times)), 0.0)
+                jaw_open = np.where(va[k], 0.35 + 0.25 * np.abs(np.sin(2 * np.pi * 3.0 * times)), 0.0)
             if "head_pose" in cues:
                 c = cues["head_pose"]
                 hp = _sample(c.values, c.rate, times)
@@ -156,7 +159,7 @@ class PeopleAnimator:
                     pitch_down[sel] -= [Person.nod_pitch(t - onset) for t in times[sel]]
                 roll = np.zeros(n_steps)
             tracks.append({"yaw_from_partner": yaw, "pitch_down": pitch_down, "roll": roll,
-                           "jaw": np.clip(jaw, 0.0, 1.0)})
+                           "jaw": np.clip(jaw_open, 0.0, 1.0)})
         return tracks
 
     def prepare(self, dialogue: Dialogue, start_s: float, n_steps: int, dt: float) -> None:
@@ -180,6 +183,22 @@ class PeopleAnimator:
             rows.append(person._mocap["jaw"])
         self._jaw_rows = np.array(rows, np.int64)
         self.apply(0)
+
+    def face_track(self, dialogue: Dialogue, start_s: float, n_steps: int,
+                   dt: float) -> np.ndarray:
+        """``(n_steps, 2, 3)``: the world positions of A's and B's face sites in each step's
+        pose (what :meth:`prepare` then MuJoCo's kinematics give, computed here without
+        MuJoCo: the vectorised environment's faces)."""
+        tracks = self.pose_tracks(dialogue, start_s, n_steps, dt, jaw=False)
+        out = np.empty((n_steps, 2, 3))
+        for i, (key, tr) in enumerate(zip(PEOPLE, tracks, strict=True)):
+            person = self.scene.people[key]
+            yaw, pitch = person.partner_yaw + tr["yaw_from_partner"], -tr["pitch_down"]
+            (head_pos, head_quat), _ = mocap_poses(person, yaw, pitch, tr["roll"], tr["jaw"])
+            quat = head_quat / np.linalg.norm(head_quat, axis=1, keepdims=True)  # as MuJoCo
+            rot = quat_to_mat(quat.T)  # (3, 3, n)
+            out[:, i] = head_pos + np.einsum("ijn,j->ni", rot, person._face_local)
+        return out
 
     def apply(self, step: int, *, mouths_closed: bool = False) -> None:
         """Put the people in their pose of ``step`` (clamped to the prepared range);

@@ -173,3 +173,292 @@ class MediationPhysics:
 
     def joints(self) -> np.ndarray:
         return self.scene.data.qpos[self.scene.qpos_adr]
+
+
+class BatchedKinematicRobot:
+    """``n`` robots under the kinematic motor model at once, in NumPy (the vectorised env's
+    physics, :mod:`haru_sim.env.vector`).
+
+    Per motor tick exactly what ``MediationPhysics(mode="kinematic")`` does: the look-at
+    controller's goals (``haru_sim.robot.lookat``: dead bands, neck share, pupils aimed in the
+    eye unit's current frame) from the previous tick's kinematics, speed-limited setpoint ramps,
+    joints put on the clipped setpoints; then the forward kinematics of the robot's chain, and
+    after the step the gaze geometry of :meth:`MediationPhysics.sense`. The kinematics use
+    rotation matrices (a hinge about a coordinate axis mixes two columns) where MuJoCo uses
+    quaternions, so values agree with the single environment's to floating-point rounding
+    (about 1e-15; the tests compare them). The chain must be hinges about coordinate axes and
+    slides, with ``qpos0 = 0`` (the Haru model's); anything else raises ``ValueError``.
+
+    The people's faces come in per step (``faces``: ``(n, 2, 3)`` world positions of the face
+    sites); as in MuJoCo the first tick of a step still aims at the faces of the previous
+    step's pose (the site positions of the last kinematics pass).
+    """
+
+    def __init__(self, physics: MediationPhysics, n: int):
+        s, robot = physics.scene, physics.robot
+        m = s.model
+        c = robot.controller
+        self.n = n = int(n)
+        self.tick = robot.tick
+        self.config = c.config
+        self.lows, self.highs = s.lows.copy(), s.highs.copy()
+        self.max_step = s.max_speeds * self.tick
+        self.pupil_depth = s.pupil_depth
+        self.hinges, self.obs_joints = physics.hinges, physics.obs_joints
+        self.joint_scale = physics.joint_scale
+        self._cos_tol, self._half_w, self._half_h = physics._cos_tol, physics._half_w, physics._half_h
+        self.view_margin = physics.view_margin
+        robot.reset()  # the home keyframe: joints, setpoints and the fixed root frame
+        d = s.data
+        self.home_q = d.qpos[s.qpos_adr].copy()
+        self.home_setpoint = c.setpoint.copy()
+        self.root_pos = d.xpos[s.root_body].copy()
+        self.root_mat = d.xmat[s.root_body].reshape(3, 3).copy()
+        self._root_identity = bool(np.array_equal(self.root_mat, np.eye(3)))
+        # The chain below the fixed root, parents first, as a plan of array operations:
+        # (parent slot or -1, offset terms, constant rotation or None, joints), a joint being
+        # ("hinge", joint index, column i, column j, sign) or ("slide", joint index, column,
+        # sign); a hinge about +-axis k mixes the columns i, j = k + 1, k + 2 (mod 3).
+        qadr = {int(a): i for i, a in enumerate(s.qpos_adr)}
+        slot = {s.root_body: -1}
+        self._plan = []
+        for b in range(m.nbody):
+            parent = int(m.body_parentid[b])
+            if b == s.root_body or parent not in slot:
+                continue
+            quat = m.body_quat[b]
+            rot = None if np.array_equal(quat, (1.0, 0.0, 0.0, 0.0)) else _quat_mat(quat)
+            joints = []
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                kind, axis = int(m.jnt_type[j]), m.jnt_axis[j]
+                name = m.joint(j).name
+                if kind not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                    raise ValueError(f"joint {name}: only hinges and slides are batched")
+                if (m.qpos0[m.jnt_qposadr[j]] != 0 or np.count_nonzero(axis) != 1
+                        or abs(abs(axis).max() - 1.0) > 1e-12 or np.any(m.jnt_pos[j])):
+                    raise ValueError(f"joint {name}: batching needs qpos0 = 0, no anchor "
+                                     "offset and an axis along a coordinate axis")
+                k = int(np.argmax(np.abs(axis)))
+                sign = float(axis[k])
+                qi = qadr[int(m.jnt_qposadr[j])]
+                if kind == mujoco.mjtJoint.mjJNT_HINGE:
+                    joints.append(("hinge", qi, (k + 1) % 3, (k + 2) % 3, sign))
+                else:
+                    joints.append(("slide", qi, k, sign))
+            slot[b] = len(self._plan)
+            self._plan.append((slot[parent], _terms(m.body_pos[b]), rot, joints))
+        self._eye = slot[s.eye_body]
+        self._pupil_body = slot[int(m.site_bodyid[s.pupil_site])]
+        if int(m.site_bodyid[s.gaze_origin_site]) != s.eye_body or int(
+                m.cam_bodyid[s.eye_camera]) != s.eye_body:
+            raise ValueError("the gaze origin and the eye camera must sit on the eye unit")
+        if int(m.cam_mode[s.eye_camera]) != mujoco.mjtCamLight.mjCAMLIGHT_FIXED:
+            raise ValueError("the eye camera must be fixed to its body")
+        self._origin_local = _terms(m.site_pos[s.gaze_origin_site])
+        self._pupil_local = _terms(m.site_pos[s.pupil_site])
+        self._cam_local = _terms(m.cam_pos[s.eye_camera])
+        self._cam_rot = _quat_mat(m.cam_quat[s.eye_camera])
+        self.setpoint = np.repeat(self.home_setpoint[None], n, 0)
+        self.goal = self.setpoint.copy()
+        self.q = np.repeat(self.home_q[None], n, 0)
+        self.target = np.full(n, GAZE_TARGETS.index("group"), np.int64)  # -1: joint goals
+        self._yaw_goal = self.goal[:, 0].copy()
+        self._pitch_goal = self.goal[:, 1] + self.goal[:, 2]
+        self.faces = np.zeros((n, 2, 3))
+        self._kinematics()
+
+    # -- kinematics ------------------------------------------------------------------------------
+    def _forward(self, q: np.ndarray, upto: int) -> tuple[list, list]:
+        """World positions ``(n, 3)`` and rotations ``(n, 3, 3)`` of the chain's bodies up to
+        slot ``upto``."""
+        m = len(q)
+        pos: list[np.ndarray] = []
+        rot: list[np.ndarray] = []
+        for parent, offset, brot, joints in self._plan[:upto + 1]:
+            if parent < 0:
+                base = self.root_mat if brot is None else self.root_mat @ brot
+                p = np.repeat((self.root_pos + self.root_mat @ _vector(offset))[None], m, 0)
+                r = np.repeat(base[None], m, 0)
+            else:
+                p = _shifted(pos[parent], rot[parent], offset)
+                r = rot[parent].copy() if brot is None else _times(rot[parent], brot)
+            for joint in joints:
+                angle = q[:, joint[1]]
+                if joint[0] == "hinge":
+                    _, _, i, j, sign = joint
+                    cos = np.cos(angle)[:, None]
+                    sin = np.sin(angle)[:, None]
+                    if sign < 0:
+                        sin = -sin
+                    ci, cj = r[:, :, i].copy(), r[:, :, j].copy()
+                    r[:, :, i] = cos * ci + sin * cj
+                    r[:, :, j] = cos * cj - sin * ci
+                else:
+                    _, _, k, sign = joint
+                    p = p + r[:, :, k] * (angle if sign > 0 else -angle)[:, None]
+            pos.append(p)
+            rot.append(r)
+        return pos, rot
+
+    def _kinematics(self, *, sensing: bool = True) -> None:
+        """Recompute the gaze origin and the eye unit's frame from the joints (what the
+        controller reads); with ``sensing`` also the pupil and the eye camera."""
+        last = self._pupil_body if sensing else self._eye
+        pos, rot = self._forward(self.q, max(last, self._eye))
+        e, re = pos[self._eye], rot[self._eye]
+        self.origin = _shifted(e, re, self._origin_local)
+        self.eye_rot = re
+        if sensing:
+            self.cam_pos = _shifted(e, re, self._cam_local)
+            self.cam_rot = _times(re, self._cam_rot)
+            self.pupil = _shifted(pos[self._pupil_body], rot[self._pupil_body],
+                                  self._pupil_local)
+
+    # -- episodes and steps ----------------------------------------------------------------------
+    def reset(self, i: int, faces: np.ndarray) -> None:
+        """Robot ``i`` at home looking at the group, the people's faces at ``faces`` ``(2, 3)``."""
+        self.setpoint[i] = self.home_setpoint
+        self.goal[i] = self.home_setpoint
+        self.q[i] = self.home_q
+        self._yaw_goal[i] = self.home_setpoint[0]
+        self._pitch_goal[i] = self.home_setpoint[1] + self.home_setpoint[2]
+        self.target[i] = GAZE_TARGETS.index("group")
+        self.faces[i] = faces
+        self._kinematics()
+
+    def sensed(self, i: int) -> Sensed:
+        """What robot ``i`` senses now (no head travel)."""
+        looked, in_view = self._sense()
+        joints = np.clip(self.q[i, self.obs_joints] / self.joint_scale[self.obs_joints], -1, 1)
+        return Sensed(looked_at=int(looked[i]), faces_in_view=(bool(in_view[i, 0]),
+                                                               bool(in_view[i, 1])),
+                      joints=joints)
+
+    def step(self, targets: np.ndarray, joint_goals: np.ndarray | None, faces: np.ndarray,
+             seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Move every robot for ``seconds`` (whole ticks) towards its gaze target ``targets``
+        ``(n,)`` (contract indices) or, in joint mode, ``joint_goals`` ``(n, 7)``, with the
+        people's faces at ``faces`` ``(n, 2, 3)`` from this step on. Returns ``(looked_at
+        (n,), faces_in_view (n, 2), head_travel (n,), observed joints (n, 4))``."""
+        if joint_goals is not None:
+            self.target[:] = -1
+            self.goal = np.minimum(np.maximum(joint_goals, self.lows), self.highs)
+        else:
+            self.target = np.asarray(targets, np.int64).copy()
+        before = self.q[:, self.hinges]
+        ticks = int(round(seconds / self.tick))
+        for t in range(ticks):
+            self._tick(sensing=t == ticks - 1)
+            if t == 0:  # the next kinematics pass sees the people's new pose
+                self.faces = np.array(faces, np.float64)
+        q = self.q
+        travel = np.abs(q[:, self.hinges] - before).sum(axis=1)
+        looked, in_view = self._sense()
+        joints = np.clip(q[:, self.obs_joints] / self.joint_scale[self.obs_joints], -1, 1)
+        return looked, in_view, travel, joints
+
+    def _tick(self, *, sensing: bool) -> None:
+        target = self.target
+        aim = target >= 0
+        if aim.any():
+            faces = self.faces
+            a, b = faces[:, 0], faces[:, 1]
+            point = np.where((target == 0)[:, None], a,
+                             np.where((target == 1)[:, None], b, 0.5 * (a + b)))
+            self._update_goals(point, None if aim.all() else aim)
+        step = self.max_step
+        self.setpoint = self.setpoint + np.minimum(np.maximum(self.goal - self.setpoint, -step),
+                                                   step)
+        self.q = np.minimum(np.maximum(self.setpoint, self.lows), self.highs)
+        self._kinematics(sensing=sensing)
+
+    def _update_goals(self, target: np.ndarray, aim: np.ndarray | None) -> None:
+        """``LookAtController._update_goals`` for the robots ``aim`` (None: all), with the
+        same formulas."""
+        cfg, lows, highs = self.config, self.lows, self.highs
+        o = self.origin
+        lp, lo = target - self.root_pos, o - self.root_pos
+        if not self._root_identity:  # v @ R = R^T v: the root frame's coordinates
+            lp, lo = lp @ self.root_mat, lo @ self.root_mat
+        yaw = np.arctan2(lp[:, 1], lp[:, 0])
+        pitch = np.arctan2(lp[:, 2] - lo[:, 2], np.hypot(lp[:, 0] - lo[:, 0],
+                                                         lp[:, 1] - lo[:, 1]))
+        yg, pg = self._yaw_goal, self._pitch_goal
+        move_yaw = np.abs(yaw - yg) > math.radians(cfg.head_yaw_deadband_deg)
+        move_pitch = np.abs(pitch - pg) > math.radians(cfg.head_pitch_deadband_deg)
+        if aim is not None:
+            move_yaw &= aim
+            move_pitch &= aim
+        yg = self._yaw_goal = np.where(move_yaw, yaw, yg)
+        pg = self._pitch_goal = np.where(move_pitch, pitch, pg)
+        goal = self.goal.copy()
+        if cfg.use_base:
+            goal[:, 0] = np.minimum(np.maximum(yg, lows[0]), highs[0])
+        neck = pg * cfg.neck_share if cfg.use_neck else np.zeros_like(pg)
+        neck = np.minimum(np.maximum(neck, lows[1]), highs[1])
+        goal[:, 1] = neck
+        if cfg.use_eyes:
+            goal[:, 2] = np.minimum(np.maximum(pg - neck, lows[2]), highs[2])
+            goal[:, 3] = min(max(math.radians(cfg.roll_deg), lows[3]), highs[3])
+            goal[:, 4] = min(max(cfg.stroke, lows[4]), highs[4])
+        if cfg.use_pupils:
+            local = ((target - o)[:, None, :] @ self.eye_rot)[:, 0]  # E^T w
+            ex = local[:, 0]
+            ahead = ex > 1e-6
+            if aim is not None:
+                ahead &= aim
+            safe = np.where(ahead, ex, 1.0)[:, None]
+            pupils = np.minimum(np.maximum(self.pupil_depth * local[:, 1:] / safe, lows[5:]),
+                                highs[5:])
+            goal[:, 5:] = np.where(ahead[:, None], pupils, goal[:, 5:])
+        self.goal = goal if aim is None else np.where(aim[:, None], goal, self.goal)
+
+    def _sense(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`MediationPhysics.sense` of every robot."""
+        faces, origin = self.faces, self.origin
+        ray = self.pupil - origin
+        to = faces - origin[:, None]
+        cos = (to @ ray[:, :, None])[..., 0] / (np.sqrt((to * to).sum(2))
+                                                * np.sqrt((ray * ray).sum(1))[:, None])
+        best = (cos[:, 1] > cos[:, 0]).astype(np.int64)  # argmax of two: the first on a tie
+        who = np.where(np.where(best == 1, cos[:, 1], cos[:, 0]) >= self._cos_tol, best, -1)
+        local = (faces - self.cam_pos[:, None]) @ self.cam_rot
+        depth = -local[..., 2]
+        depth = np.where(depth > 0, depth, np.nan)  # behind the camera: never in view
+        limit = 1.0 - self.view_margin
+        with np.errstate(invalid="ignore"):
+            vis = ((np.abs(local[..., 0] / depth) <= limit * self._half_w)
+                   & (np.abs(local[..., 1] / depth) <= limit * self._half_h))
+        return who, vis
+
+
+def _quat_mat(q: np.ndarray) -> np.ndarray:
+    out = np.zeros(9)
+    mujoco.mju_quat2Mat(out, np.asarray(q, np.float64))
+    return out.reshape(3, 3)
+
+
+def _terms(v: np.ndarray) -> tuple[tuple[int, float], ...]:
+    """The nonzero components of a constant 3-vector, ``((axis, value), ...)``."""
+    return tuple((int(k), float(v[k])) for k in np.flatnonzero(v))
+
+
+def _vector(terms: tuple[tuple[int, float], ...]) -> np.ndarray:
+    out = np.zeros(3)
+    for k, value in terms:
+        out[k] = value
+    return out
+
+
+def _shifted(pos: np.ndarray, rot: np.ndarray, terms: tuple[tuple[int, float], ...]) -> np.ndarray:
+    """``pos + rot @ v`` for ``(n, 3)`` positions, ``(n, 3, 3)`` rotations and a constant
+    ``v`` given by its nonzero components."""
+    out = pos
+    for k, value in terms:
+        out = out + rot[:, :, k] * value
+    return out
+
+
+def _times(rot: np.ndarray, mat: np.ndarray) -> np.ndarray:
+    """``rot @ mat`` for ``(n, 3, 3)`` rotations and a constant ``(3, 3)`` (one 2-D product)."""
+    return (rot.reshape(-1, 3) @ mat).reshape(rot.shape)

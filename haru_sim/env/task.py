@@ -391,11 +391,15 @@ class MediationTask:
                                 "dialogue_id": self.episode.dialogue.id,
                                 "recording_time": self.recording_time}
         if truncated:
-            timeline = self.timeline()
-            info["timeline"] = timeline
-            info["episode_scores"] = self.scores(timeline).as_dict()
-            info.update(self.clock_map())
+            info.update(self.final_info())
         return StepOutcome(terms, truncated, info)
+
+    def final_info(self) -> dict[str, Any]:
+        """What the last step's ``info`` adds: ``timeline``, ``episode_scores`` and the clock
+        map (:meth:`clock_map`)."""
+        timeline = self.timeline()
+        return {"timeline": timeline, "episode_scores": self.scores(timeline).as_dict(),
+                **self.clock_map()}
 
     def clock_map(self) -> dict[str, list[dict[str, Any]]]:
         """``{"spans", "skips", "response_events"}`` of the episode so far (recording times in

@@ -1,0 +1,487 @@
+"""The vectorised ``haru_sim/Mediation-v0``: N episodes stepped at once, in NumPy.
+
+    import gymnasium as gym
+    import haru_sim.env
+    envs = gym.make_vec("haru_sim/Mediation-v0", num_envs=64,
+                        vectorization_mode="vector_entry_point", preset="default")
+
+:class:`MediationVectorEnv` is a :class:`gymnasium.vector.VectorEnv` (Gymnasium's vector API:
+``single_observation_space``, ``single_action_space``, batched spaces, infos as arrays with
+``_key`` masks). Its sub-environments are the single environment's episodes
+(:class:`~haru_sim.env.mediation_env.HaruMediationEnv`, same arguments, same presets): with
+the same seeds they give the same observations, rewards, ends and final scores (a test checks
+it, open and closed loop), with one difference, the motors:
+
+- **Motors.** Every robot runs the *kinematic* motor model
+  (:class:`~haru_sim.env.physics.BatchedKinematicRobot`: the look-at controller and the
+  speed-limited setpoint ramps of ``physics="kinematic"``, the chain's kinematics in NumPy)
+  whatever the ``physics`` option says; ``motor_rate_hz`` is honoured. Against the single
+  environment's ``physics="kinematic"`` the values agree to floating-point rounding
+  (observations within 1e-6, rewards within 1e-9). Against the default MuJoCo position
+  servos, which follow the same ramps a few milliseconds behind, whom the gaze is on agrees
+  in about 98.5 % of the steps of whole random-gaze episodes, at 100 and 20 Hz motor ticks;
+  joints agree at rest and on slow pursuits (median difference under 1 % of a range) and
+  differ during saccades, where the servo trails the ramp (``tests/env/test_vector.py``
+  asserts at least 97 %, a median under 0.01 and a maximum under 0.5).
+- **What is vectorised.** The motors and gaze geometry of all N robots; open loop, the whole
+  step of every sub-environment that neither starts an intervention nor has one whose verdict
+  is due: the perception row lookup (perception rows, interaction statistics and expected gaze
+  are known at reset), the quality block, the gaze and head-motion reward (the single env's
+  functions, :mod:`haru_sim.env.reward`, on arrays), the observation and the infos; a request
+  while the robot speaks is ignored there too. A sub-environment that starts an intervention
+  or settles one, and every sub-environment in closed loop (the people's response rules, the
+  clock map and the statistics over the mapped rows) or with ``reward_gaze_shift`` (its
+  claimed transfers), runs its step through the single environment's own
+  :class:`~haru_sim.env.task.MediationTask` (one Python path per such sub-environment), so
+  the judge, the reward and the scores are the single environment's code.
+- **Perception.** The offline modes (precomputed, oracle, va_only, calibrated); ``live`` (a
+  model run frame by frame) is refused with a :class:`~haru_sim.errors.ConfigError`: use
+  the single environment, or one per process.
+
+**Autoreset.** ``autoreset_mode`` ``AutoresetMode.NEXT_STEP`` (the default, Gymnasium's) or
+``AutoresetMode.SAME_STEP``. Next step: the step that ends an episode returns its last
+observation and the final info (``episode_scores``, ``timeline``, the clock map, masked by
+``_episode_scores`` ...); the next ``step`` resets that sub-environment (its action is
+ignored; reward 0, ``terminated`` / ``truncated`` False, the reset info). Same step: the
+ending step already returns the next episode's first observation, with the ended one's in
+``infos["final_obs"]`` and its info in ``infos["final_info"]``. A sub-environment's later
+resets continue its own generator (``reset(seed=s)`` seeds sub-environment ``i`` with
+``s + i``; a list gives one seed each), as a single environment reset with ``seed=None``.
+``reset(options=...)`` takes the single environment's options for every sub-environment and
+``reset_mask`` (which ones to reset).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from haru_sim.env.config import EnvConfig, load_config
+from haru_sim.env.mediation_env import (
+    action_space,
+    draw_episode,
+    episode_truth,
+    observation_space,
+)
+from haru_sim.env.perception import FACE_FPS, make_perception
+from haru_sim.env.physics import BatchedKinematicRobot, MediationPhysics
+from haru_sim.env.reward import RewardWeights, gaze_reward, head_motion_reward
+from haru_sim.env.source import DialogueSource
+from haru_sim.env.task import OBSERVED_JOINTS, MediationTask, Sensed
+from haru_sim.errors import ConfigError
+from haru_sim.mediation.contract import (
+    ACTION_NVEC,
+    CLEAN_SNR_DB,
+    GAZE_TARGETS,
+    INTERACTION_BLOCK,
+    NEUTRAL_STATS,
+    NEUTRAL_VAP_ROW,
+    OBS_BLOCKS,
+    QUALITY_BLOCK,
+    REWARD_TERMS,
+    ROBOT_BLOCK,
+    SINCE_CLIP_S,
+    STEP_INFO_KEYS,
+    flat_slice,
+)
+from haru_sim.robot.config import JOINTS
+
+_GROUP = GAZE_TARGETS.index("group")
+_N_STATS = len(NEUTRAL_STATS)
+_SINCE = INTERACTION_BLOCK.index("seconds_since_last_intervention")
+_ROBOT_SPEAKING = INTERACTION_BLOCK.index("robot_speaking")
+_FACE_VISIBLE = [QUALITY_BLOCK.index(f"face_visible_{s}") for s in "AB"]
+_SNR = [QUALITY_BLOCK.index(f"audio_snr_{s}_db_60") for s in "AB"]
+_LATENCY = QUALITY_BLOCK.index("perception_latency_s")
+_GAZE_ON = [ROBOT_BLOCK.index(f"gaze_on_{s}") for s in "AB"]
+_TARGET_COLUMNS = [ROBOT_BLOCK.index(f"gaze_target_{t}") for t in GAZE_TARGETS]
+_JOINT_COLUMNS = [ROBOT_BLOCK.index(c) for c in OBSERVED_JOINTS]
+
+
+def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """``AutoresetMode`` of an enum member, its value ("NextStep") or its name ("next_step")."""
+    valid = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    for m in valid:
+        if mode is m or (isinstance(mode, str) and mode.lower().replace("_", "") in (
+                m.value.lower(), m.name.lower().replace("_", ""))):
+            return m
+    raise ConfigError(f"autoreset_mode={mode!r}; valid: next_step, same_step")
+
+
+class MediationVectorEnv(VectorEnv):
+    """N episodes of ``haru_sim/Mediation-v0`` at once (module docstring).
+
+    Args:
+        num_envs: how many sub-environments.
+        preset, **params: as :class:`~haru_sim.env.mediation_env.HaruMediationEnv`
+            (``render_mode`` must stay None: the vector env does not render).
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, *, preset: str = "default",
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 render_mode: str | None = None, **params: Any):
+        if int(num_envs) < 1:
+            raise ConfigError(f"num_envs must be >= 1, got {num_envs}")
+        if render_mode is not None:
+            raise ConfigError(f"render_mode={render_mode!r}: the vector env does not render; "
+                              "use the single environment for videos")
+        mode = _autoreset_mode(autoreset_mode)
+        self.config: EnvConfig = load_config(preset, **params)
+        cfg = self.config
+        if cfg.perception == "live":
+            raise ConfigError("perception='live' runs a model frame by frame and is not "
+                              "vectorised; use the single environment (gym.make), or "
+                              "perception precomputed / oracle / va_only / calibrated")
+        self.num_envs = n = int(num_envs)
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode,
+                         "render_fps": cfg.control_hz}
+        self.render_mode = None
+        self.dt = cfg.dt
+        self.scoring_config = cfg.scoring_config()
+        self.physics = MediationPhysics(speed_scale=cfg.motor_speed_scale,
+                                        motor_rate_hz=cfg.motor_rate_hz, mode="kinematic",
+                                        tolerance_deg=cfg.gaze_tolerance_deg,
+                                        view_margin=cfg.face_view_margin)
+        self.robots = BatchedKinematicRobot(self.physics, n)
+        self.source = DialogueSource(cfg)
+        self.tasks = [MediationTask(cfg, self._perception(), self.scoring_config)
+                      for _ in range(n)]
+        self.single_observation_space = observation_space(cfg.obs_mode)
+        self.single_action_space = action_space(cfg.action_mode)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._episodes: list[Any] = [None] * n
+        # Per sub-environment, per episode (padded to the longest): the people's faces per
+        # pose step, and open loop the rows the observation reads.
+        self._faces = np.zeros((n, 1, 2, 3))
+        self._n_poses = np.ones(n, np.int64)
+        self._vap = np.zeros((n, 1, len(NEUTRAL_VAP_ROW)), np.float32)
+        self._stats = np.zeros((n, 1, _N_STATS), np.float32)
+        self._expected = np.zeros((n, 1, 2), bool)
+        self._baseline = np.zeros((n, 2))
+        self._weights = RewardWeights.of(cfg)
+        self._frames_done = np.zeros((n, 2), np.int64)
+        self._face_drop = np.zeros((n, 1, 2), bool)
+        self._snr = np.zeros(n, np.float32)
+        self._latency = np.zeros(n, np.float32)
+        self._steps = np.ones(n, np.int64)  # episode length (control steps)
+        self._k = np.zeros(n, np.int64)  # step index
+        self._start = np.zeros(n)
+        self._gaze = np.full((n, 1), -1, np.int8)
+        self._travel = np.zeros(n)
+        self._last_iv = np.full(n, np.nan)  # start of the last intervention (s)
+        self._speaking_until = np.full(n, -np.inf)
+        self._target = np.full(n, _GROUP, np.int64)
+        self._pending = np.zeros(n, bool)
+        self._settle_at = np.full(n, np.iinfo(np.int64).max)  # step count to settle at
+        self._ended = np.zeros(n, bool)  # ended at the last step (next-step autoreset)
+        self._dialogue_ids = np.empty(n, object)
+        self._closed = cfg.closed_loop
+        # Open loop and without the shift term (which remembers the episode's claimed floor
+        # transfers), the steps without interventions run on the vectorised path.
+        self._vector_path = not self._closed and self._weights.gaze_shift == 0
+        self._obs = self._empty_obs()
+
+    def _perception(self):
+        c = self.config
+        return make_perception(c.perception, annotations=c.annotations, model=c.model,
+                               calibration=c.calibration, latency_s=c.perception_latency_s,
+                               audio_snr_db=c.audio_snr_db, face_dropout=c.face_dropout,
+                               av_desync_s=c.av_desync_s)
+
+    # -- reset -----------------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict | None = None) -> tuple[Any, dict[str, Any]]:
+        n = self.num_envs
+        opts = dict(options or {})
+        mask = np.asarray(opts.pop("reset_mask", np.ones(n, bool)), bool)
+        if mask.shape != (n,):
+            raise ConfigError(f"reset_mask must have {n} booleans, got shape {mask.shape}")
+        if seed is None or isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = [None] * n if seed is None else list(seed)
+            if len(seeds) != n:
+                raise ConfigError(f"reset(seed=...) got {len(seeds)} seeds for {n} envs")
+        else:
+            seeds = [int(seed) + i for i in range(n)]
+        infos: dict[str, Any] = {}
+        for i in np.flatnonzero(mask):
+            infos = self._add_info(infos, self._reset_env(int(i), seeds[i], opts), int(i))
+        self._ended[mask] = False
+        return self._copy_obs(), infos
+
+    def _reset_env(self, i: int, seed: int | None, options: dict | None) -> dict[str, Any]:
+        cfg = self.config
+        if seed is not None or self._rngs[i] is None:
+            self._rngs[i] = seeding.np_random(seed)[0]
+        rng = self._rngs[i]
+        episode, n = draw_episode(cfg, self.source, rng, options)
+        self._episodes[i] = episode
+        d, start = episode.dialogue, episode.start_s
+        truth = episode_truth(cfg, episode, n, self.scoring_config)
+        faces = self.physics.people.face_track(d, start, truth.n, self.dt)
+        self._put("_faces", i, faces)
+        self._n_poses[i] = len(faces)
+        self.robots.reset(i, faces[0])
+        sensed = self.robots.sensed(i)
+        task = self.tasks[i]
+        task.reset(episode, truth, rng, sensed, gaze_target=_GROUP, n_steps=n)
+        p = task.perception
+        self._steps[i], self._k[i], self._start[i] = n, 0, start
+        self._put("_frames_done", i, task._frames_done)
+        self._put("_gaze", i, np.full(n, -1, np.int8))
+        self._travel[i] = 0.0
+        self._last_iv[i] = np.nan
+        self._speaking_until[i] = -np.inf
+        self._target[i] = _GROUP
+        self._pending[i] = False
+        self._settle_at[i] = np.iinfo(np.int64).max
+        self._dialogue_ids[i] = d.id
+        self._put("_face_drop", i, p._face_drop)
+        snr = 0.0 if not p._has_audio else min(max(
+            (CLEAN_SNR_DB if p.audio_snr_db is None else min(p.audio_snr_db, CLEAN_SNR_DB))
+            / CLEAN_SNR_DB, -1.0), 1.0)
+        self._snr[i], self._latency[i] = snr, p.latency_s
+        if self._vector_path:  # the observation's rows, known at reset (index 0: nothing yet)
+            self._put("_vap", i, np.concatenate([NEUTRAL_VAP_ROW[None], p.rows]))
+            self._put("_stats", i, np.concatenate([NEUTRAL_STATS[None], task._stats]))
+            self._put("_expected", i, task.reward.ref.expected[:n])
+            self._baseline[i] = task.reward.ref.baseline
+        self._write_obs(i, task.observation_blocks())
+        return {"time": 0.0, "dialogue_id": d.id, "start_s": start,
+                "looked_at": sensed.looked_at, "robot_speaking": False, "truth": truth}
+
+    def _put(self, name: str, i: int, values: np.ndarray) -> None:
+        """Row ``i`` of the padded per-episode array ``name`` (grown when needed)."""
+        arr = getattr(self, name)
+        if len(values) > arr.shape[1]:
+            grown = np.zeros((arr.shape[0], len(values)) + arr.shape[2:], arr.dtype)
+            grown[:, :arr.shape[1]] = arr
+            setattr(self, name, grown)
+            arr = grown
+        arr[i, :len(values)] = values
+
+    # -- step ------------------------------------------------------------------------------------
+    def step(self, actions) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n, dt = self.num_envs, self.dt
+        reset_now = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP \
+            else np.zeros(n, bool)
+        live = ~reset_now
+        gaze, goals, iv = self._parse(actions)
+        k = self._k.copy()
+        rewards = np.zeros(n)
+        terms = {t: np.zeros(n) for t in REWARD_TERMS}
+        ignored = np.zeros(n, bool)
+        # The sub-environments stepped by their own task this step (module docstring).
+        if self._vector_path:
+            # A request while the robot speaks is only ignored; a pending intervention needs
+            # its task once its verdict can be known (MediationTask._settle's rule).
+            speaking = k * dt < self._speaking_until - 1e-9
+            ignored = live & (iv > 0) & speaking
+            slow = live & (((iv > 0) & ~speaking) | (k + 1 >= self._settle_at)
+                           | ((k + 1 >= self._steps) & self._pending))
+        else:
+            slow = live.copy()
+        pose = np.minimum(k, self._n_poses - 1)
+        for i in np.flatnonzero(slow):
+            task = self.tasks[i]
+            task.step_index = int(k[i])  # the fast path does not count the task's steps
+            ignored[i] = task.begin_step(int(gaze[i]), int(iv[i]))
+            if task.conversation is not None:
+                step, _held = task.people_step()  # faces: the held mouth does not move them
+                pose[i] = min(max(step, 0), self._n_poses[i] - 1)
+        self._target = gaze.copy()  # the commanded target (-1 in joint mode)
+        faces = self._faces[np.arange(n), pose]
+        looked, in_view, travel, joints = self.robots.step(gaze, goals, faces, dt)
+        before = self._travel.copy()
+        self._travel[live] += travel[live]
+        self._gaze[live, k[live]] = looked[live]
+        k1 = k + 1
+        self._k[live] = k1[live]
+        truncated = live & (k1 >= self._steps)
+        finals: dict[int, dict[str, Any]] = {}  # the final info keys of the episodes ending
+        slow_obs: dict[int, tuple[np.ndarray, ...]] = {}
+        for i in np.flatnonzero(slow):
+            task = self.tasks[i]
+            task._gaze[:k[i]] = self._gaze[i, :k[i]]  # the steps taken on the fast path
+            task._head_travel = before[i]
+            out = task.end_step(Sensed(int(looked[i]), (bool(in_view[i, 0]),
+                                                        bool(in_view[i, 1])),
+                                       float(travel[i]), joints[i]))
+            rewards[i] = out.reward
+            for t in REWARD_TERMS:
+                terms[t][i] = out.terms[t]
+            self._pending[i] = bool(task._pending)
+            self._settle_at[i] = self._next_settle(task)
+            self._speaking_until[i] = task._speaking_until
+            if task.interventions:
+                self._last_iv[i] = task.interventions[-1].start
+            slow_obs[i] = task.observation_blocks()
+            if out.truncated:
+                finals[int(i)] = {k: v for k, v in out.info.items() if k not in STEP_INFO_KEYS}
+        fast = live & ~slow
+        if fast.any():
+            self._fast_rewards(fast, k, looked, travel, rewards, terms)
+        t_now = k1 * dt
+        self._fast_obs(live, t_now, looked, in_view, joints)
+        for i, blocks in slow_obs.items():
+            self._write_obs(i, blocks)
+        for i in np.flatnonzero(fast & truncated):
+            task = self.tasks[i]
+            task._gaze[:] = self._gaze[i, :self._steps[i]]
+            task._head_travel = float(self._travel[i])
+            task.step_index = int(self._steps[i])
+            finals[int(i)] = task.final_info()
+        infos = self._step_infos(live, slow, terms, t_now, looked, ignored)
+        terminated = np.zeros(n, bool)
+        obs = self._copy_obs()
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            for i, final in finals.items():
+                infos = self._add_info(infos, final, i)
+            for i in np.flatnonzero(reset_now):
+                infos = self._add_info(infos, self._reset_env(int(i), None, None), int(i))
+        else:  # same step: the ended episode's obs and info aside, the next one's first obs
+            for i, final in finals.items():
+                info = {key: (infos[key][i] if key != "reward_terms" else
+                              {t: infos[key][t][i] for t in REWARD_TERMS})
+                        for key in STEP_INFO_KEYS}
+                infos = self._add_info(infos, {"final_obs": self._obs_of(obs, i),
+                                               "final_info": {**info, **final}}, i)
+                infos = self._add_info(infos, self._reset_env(i, None, None), i)
+        if reset_now.any() or (finals and self.autoreset_mode == AutoresetMode.SAME_STEP):
+            obs = self._copy_obs()
+        self._ended = truncated.copy()
+        return obs, rewards, terminated, truncated, infos
+
+    def _next_settle(self, task: MediationTask) -> int:
+        """The step count at which ``task`` next tries to settle a pending intervention: when
+        the first one's ``intervention_s`` has passed (``MediationTask._settle``), or the next
+        step once that has come and its verdict was still unknown."""
+        if not task._pending:
+            return np.iinfo(np.int64).max
+        span = task.truth.intervention_frames
+        due = min(int(round(iv.start / self.dt)) + span for iv in task._pending)
+        return max(due, task.step_index + 1)
+
+    def _parse(self, actions) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """``(gaze targets (n,), joint goals (n, 7) or None, interventions (n,))``."""
+        n, mode = self.num_envs, self.config.action_mode
+        if mode == "multidiscrete":
+            a = np.asarray(actions).reshape(n, 2).astype(np.int64)
+            return a[:, 0], None, a[:, 1]
+        if mode == "discrete":
+            a = np.asarray(actions).reshape(n).astype(np.int64)
+            return a // ACTION_NVEC[1], None, a % ACTION_NVEC[1]
+        a = np.clip(np.asarray(actions, np.float64).reshape(n, -1), -1.0, 1.0)
+        m = len(JOINTS)
+        goals = self.physics.joint_goals(a[:, :m])
+        iv = np.where(a[:, m] <= 0, 0, np.where(a[:, m + 1] < 0, 1, 2))
+        return np.full(n, -1, np.int64), goals, iv
+
+    def _fast_rewards(self, fast, k, looked, travel, rewards, terms) -> None:
+        """The gaze and head-motion terms of the sub-environments on the vectorised path
+        (nothing to judge there; open loop the expected gaze of frame ``k``), priced by the
+        same functions as the single env's (:mod:`haru_sim.env.reward`)."""
+        rows = np.flatnonzero(fast)
+        on = looked[rows]
+        terms["gaze"][rows] = gaze_reward(on, self._expected[rows, k[rows]],
+                                          self._baseline[rows], self._weights, self.dt)
+        terms["head_motion"][rows] = head_motion_reward(travel[rows], self._weights)
+        # The single env sums its terms in REWARD_TERMS order (the others are 0.0 here).
+        total = np.zeros(len(rows))
+        for t in REWARD_TERMS:
+            total = total + terms[t][rows]
+        rewards[rows] = total
+
+    # -- observation -----------------------------------------------------------------------------
+    def _empty_obs(self):
+        n = self.num_envs
+        if self.config.obs_mode == "dict":
+            return {name: np.zeros((n, len(b)), np.float32) for name, b in OBS_BLOCKS.items()}
+        return np.zeros((n, sum(len(b) for b in OBS_BLOCKS.values())), np.float32)
+
+    def _block(self, name: str) -> np.ndarray:
+        """A writable ``(n, len(block))`` view of block ``name`` in the observation buffer."""
+        if isinstance(self._obs, dict):
+            return self._obs[name]
+        return self._obs[:, flat_slice(name)]
+
+    def _write_obs(self, i: int, blocks: tuple[np.ndarray, ...]) -> None:
+        for name, values in zip(OBS_BLOCKS, blocks, strict=True):
+            self._block(name)[i] = values
+
+    def _fast_obs(self, live, t, looked, in_view, joints) -> None:
+        """Every sub-environment's observation with array operations (open loop, as
+        ``MediationTask.observation_blocks``; closed loop only the blocks that do not read the
+        perception, overwritten by the task's for the envs it stepped)."""
+        rows = np.flatnonzero(live)
+        if len(rows) == 0:
+            return
+        tr = t[rows]
+        k1 = self._k[rows]
+        done = self._frames_done[rows, k1]
+        vap, inter = self._block("vap"), self._block("interaction")
+        if self._vector_path:
+            vap[rows] = self._vap[rows, done]
+            stats_idx = np.minimum(done, self._stats.shape[1] - 1)
+            inter[rows, :_N_STATS] = self._stats[rows, stats_idx]
+        last = self._last_iv[rows]
+        inter[rows, _SINCE] = np.where(np.isnan(last), SINCE_CLIP_S,
+                                       np.minimum(tr - np.nan_to_num(last), SINCE_CLIP_S))
+        inter[rows, _ROBOT_SPEAKING] = tr < self._speaking_until[rows] - 1e-9
+        quality = self._block("quality")
+        drop_k = np.clip(np.floor(tr * FACE_FPS + 1e-9).astype(np.int64) - 1, 0, None)
+        drop_k = np.minimum(drop_k, self._face_drop.shape[1] - 1)
+        dropped = self._face_drop[rows, drop_k]
+        for s in (0, 1):
+            quality[rows, _FACE_VISIBLE[s]] = in_view[rows, s] & ~dropped[:, s]
+            quality[rows, _SNR[s]] = self._snr[rows]
+        quality[rows, _LATENCY] = self._latency[rows]
+        robot = self._block("robot")
+        robot[rows] = 0.0
+        on = looked[rows]
+        for s in (0, 1):
+            robot[rows, _GAZE_ON[s]] = on == s
+        robot[np.ix_(rows, _JOINT_COLUMNS)] = joints[rows]
+        target = self._target[rows]
+        for j, col in enumerate(_TARGET_COLUMNS):
+            robot[rows, col] = target == j
+
+    def _copy_obs(self):
+        if isinstance(self._obs, dict):
+            return {k: v.copy() for k, v in self._obs.items()}
+        return self._obs.copy()
+
+    @staticmethod
+    def _obs_of(obs, i: int):
+        if isinstance(obs, dict):
+            return {k: v[i].copy() for k, v in obs.items()}
+        return obs[i].copy()
+
+    # -- infos -----------------------------------------------------------------------------------
+    def _step_infos(self, live, slow, terms, t, looked, ignored) -> dict[str, Any]:
+        """The single env's every-step info keys as arrays, masked by ``live``."""
+        speaking = t < self._speaking_until - 1e-9
+        recording = self._start + t
+        for i in np.flatnonzero(slow):
+            recording[i] = self.tasks[i].recording_time
+        values = {"reward_terms": {**terms, **{f"_{k}": live.copy() for k in terms}},
+                  "time": t, "looked_at": looked.astype(np.int64),
+                  "robot_speaking": speaking, "intervention_ignored": ignored,
+                  "dialogue_id": self._dialogue_ids.copy(), "recording_time": recording}
+        out: dict[str, Any] = {}
+        for key in STEP_INFO_KEYS:
+            out[key] = values[key]
+            out[f"_{key}"] = live.copy()
+        return out
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.tasks = []

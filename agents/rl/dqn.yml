@@ -6,6 +6,7 @@ haru_sim/Mediation-v0:
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
   frame_stack: 4
+  action_repeat: 4
   env_kwargs:
     action_mode: discrete
     physics: kinematic        # the fast settings: no MuJoCo dynamics ...

@@ -7,7 +7,8 @@ haru_sim/Mediation-v0:
   n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
-  frame_stack: 4              # the last 4 observations (0.2 s): onsets and trends, not levels
+  frame_stack: 4              # the last 4 decisions' observations (0.8 s): onsets and trends
+  action_repeat: 4            # a decision every 4 control steps (0.2 s): coherent exploration
   env_kwargs:
     # action_mode: multidiscrete (the env's default): gaze and intervention factorised
     physics: kinematic        # the fast settings: no MuJoCo dynamics ...

@@ -10,8 +10,9 @@ gains columns. A model saved before the list was recorded observed :data:`LEGACY
 A column the model needs and the contract no longer has is a
 :class:`~haru_sim.errors.ConfigError` naming it.
 
-The evaluation hands the policy the Dict (or flat) observation; with ``frame_stack`` k > 1 the
-policy keeps the last k selected observations (the first one repeated at an episode's start,
+The evaluation hands the policy the Dict (or flat) observation; a model trained with
+``action_repeat`` k decides every k-th step and holds that action in between; with
+``frame_stack`` k > 1 the policy keeps the last k selected observations (of its decisions) (the first one repeated at an episode's start,
 as Gymnasium's ``FrameStackObservation`` pads); a recurrent model (``ppo_lstm``, sb3-contrib's
 ``RecurrentPPO``) carries its LSTM state through the episode. A ``Discrete(9)`` action is mapped
 back to ``[gaze, intervention]`` with :func:`~haru_sim.mediation.contract.decode_discrete`. An
@@ -66,6 +67,7 @@ LEGACY_OBS_COLUMNS: tuple[str, ...] = (
 #: Model attributes (saved in the model zip's data by SB3) holding the observation layout.
 OBS_COLUMNS_ATTR = "obs_columns"
 FRAME_STACK_ATTR = "frame_stack"
+ACTION_REPEAT_ATTR = "action_repeat"
 
 
 def algo_class(algo: str) -> type:
@@ -94,11 +96,13 @@ def algo_name(model: Any) -> str:
 
 
 def record_observation_layout(model: Any, columns: Sequence[str] = OBS_COLUMNS,
-                              frame_stack: int = 1) -> None:
-    """Store the observation columns ``model`` sees (by name) and its stacked frames on the
-    model, so that ``model.save`` writes them into the zip (SB3 saves plain attributes)."""
+                              frame_stack: int = 1, action_repeat: int = 1) -> None:
+    """Store the observation columns ``model`` sees (by name), its stacked frames and how many
+    control steps it holds each decision on the model, so that ``model.save`` writes them into
+    the zip (SB3 saves plain attributes)."""
     setattr(model, OBS_COLUMNS_ATTR, [str(c) for c in columns])
     setattr(model, FRAME_STACK_ATTR, int(frame_stack))
+    setattr(model, ACTION_REPEAT_ATTR, int(action_repeat))
 
 
 def observation_layout(model: Any) -> tuple[tuple[str, ...], int]:
@@ -199,6 +203,7 @@ class LearnedPolicy:
 
     def _bind(self, model: Any, where: Any) -> None:
         self.columns, self.frame_stack = observation_layout(model)
+        self.action_repeat = int(getattr(model, ACTION_REPEAT_ATTR, 1) or 1)
         self._indices = column_indices(self.columns, where)
         n = len(self.columns)
         shape = (n,) if self.frame_stack == 1 else (self.frame_stack, n)
@@ -223,6 +228,8 @@ class LearnedPolicy:
         self._frames: deque[np.ndarray] = deque(maxlen=self.frame_stack)
         self._state: Any = None
         self._episode_start = np.ones((1,), dtype=bool)
+        self._held: np.ndarray | None = None  # the decision being held (action_repeat)
+        self._held_for = 0
 
     def reset(self, seed: int | None = None) -> None:
         self._start_episode()
@@ -245,6 +252,14 @@ class LearnedPolicy:
         return np.stack(self._frames)
 
     def act(self, obs: Mapping[str, Any] | np.ndarray, info: Mapping[str, Any]) -> np.ndarray:
+        if self._held is not None and self._held_for < self.action_repeat:
+            self._held_for += 1  # as in training: one decision per action_repeat steps
+            return self._held.copy()
+        self._held = self._decide(obs)
+        self._held_for = 1
+        return self._held.copy()
+
+    def _decide(self, obs: Mapping[str, Any] | np.ndarray) -> np.ndarray:
         seen = self.observe(obs)
         if self._recurrent:
             a, self._state = self.model.predict(seen, state=self._state,

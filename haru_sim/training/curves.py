@@ -48,8 +48,9 @@ def seed_runs(folder: str | Path) -> list[Path]:
 
 def seed_curves(runs: Sequence[Path], metric: str, window: int = 10, points: int = 60
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(steps, values)``: a common step grid and each run's trailing mean on it
-    (``(n_runs, points)``, NaN outside what the run covers)."""
+    """``(steps, values)``: a common grid of env steps (the learner's steps times the run's
+    ``action_repeat``) and each run's trailing mean on it (``(n_runs, points)``, NaN outside
+    what the run covers)."""
     curves = []
     for run in runs:
         mon = read_monitor(run)
@@ -58,7 +59,10 @@ def seed_curves(runs: Sequence[Path], metric: str, window: int = 10, points: int
                               f"files", source=run)
         y = rolling_mean(np.asarray(mon[metric], float), window)
         ok = np.isfinite(y)
-        curves.append((np.asarray(mon["steps"], float)[ok], y[ok]))
+        # Monitor counts the learner's steps; each is action_repeat env steps.
+        cfg = Path(run) / "config.json"
+        repeat = json.loads(cfg.read_text()).get("action_repeat", 1) if cfg.is_file() else 1
+        curves.append((np.asarray(mon["steps"], float)[ok] * repeat, y[ok]))
     lo = min(x[0] for x, _ in curves if len(x))
     hi = max(x[-1] for x, _ in curves if len(x))
     grid = np.linspace(lo, hi, points)

@@ -4,11 +4,14 @@ Each training env is, from the outside in::
 
     ReplayableEpisodes   seeds episode k of env rank r with (seed, r, k); logs the episode's
                          actions so a resumed run rebuilds the env mid-episode by replaying them
-    Monitor              one CSV row per episode: return, length, the score keywords
-    EpisodeScoresInfo    the episode scores (and the env's step count) as top-level info keys
+    Monitor              one CSV row per episode: return, length (decisions), the score keywords
     FrameStackObservation  (``frame_stack`` k > 1) the last k flat observations, shape (k, n),
                          the first one repeated at reset (Gymnasium's wrapper; inside the
                          replay, so a resumed env rebuilds its stack too)
+    EpisodeScoresInfo    the episode scores (and the env's step count, in decisions: the
+                         learner's steps) as top-level info keys
+    ActionRepeat         (``action_repeat`` k > 1) each decision held for k control steps,
+                         their rewards summed: a decision every k / 20 s
     HaruMediationEnv     obs_mode "box" (the learner's flat Box)
 
 Seeding every episode from ``(seed, rank, episode index)`` rather than from a generator that
@@ -40,6 +43,28 @@ ENV_STEPS_KEY = "env_steps"
 SCORE_KEYS: tuple[str, ...] = METRIC_NAMES
 #: Monitor's info keywords, in column order (``env_steps`` last).
 MONITOR_KEYS: tuple[str, ...] = (*SCORE_KEYS, ENV_STEPS_KEY)
+
+
+class ActionRepeat(gym.Wrapper):
+    """Holds each action for ``repeat`` env steps (stopping at the episode's end) and returns
+    the summed reward with the last step's observation and info (the zoo's frame skip)."""
+
+    def __init__(self, env: gym.Env, repeat: int):
+        super().__init__(env)
+        if repeat < 1:
+            from haru_sim.errors import ConfigError
+
+            raise ConfigError(f"action_repeat must be >= 1, got {repeat}", field="action_repeat")
+        self.repeat = int(repeat)
+
+    def step(self, action):
+        total = 0.0
+        for _ in range(self.repeat):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        return obs, total, terminated, truncated, info
 
 
 class EpisodeScoresInfo(gym.Wrapper):
@@ -110,8 +135,6 @@ class ReplayableEpisodes(gym.Wrapper):
         obs, _ = self.reset()
         actions = list(state["actions"])
         scores = self._scores_info()
-        if scores is not None:
-            scores.env_steps = int(state["env_steps"]) - len(actions)
         for a in actions:
             obs, _, terminated, truncated, _ = self.step(np.asarray(a))
             if terminated or truncated:  # the logged episode was still running
@@ -121,11 +144,14 @@ class ReplayableEpisodes(gym.Wrapper):
                               f"is not exact", RuntimeWarning, stacklevel=2)
                 obs, _ = self.reset()
                 break
+        if scores is not None:  # the replay stepped it; the count is the saved one
+            scores.env_steps = int(state["env_steps"])
         return obs
 
 
 def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
-                monitor_file: str | None = None, frame_stack: int = 1) -> Callable[[], gym.Env]:
+                monitor_file: str | None = None, frame_stack: int = 1,
+                action_repeat: int = 1) -> Callable[[], gym.Env]:
     """A picklable factory of one training env (built inside the subprocess)."""
     kwargs = {**env_kwargs, **TRAIN_SPACES}
 
@@ -138,11 +164,13 @@ def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
         from stable_baselines3.common.monitor import Monitor
 
         env = gym.make(ENV_ID, **kwargs)
+        if action_repeat > 1:
+            env = ActionRepeat(env, action_repeat)
+        env = EpisodeScoresInfo(env)  # counts decisions: the learner's steps
         if frame_stack > 1:
             from gymnasium.wrappers import FrameStackObservation
 
             env = FrameStackObservation(env, frame_stack, padding_type="reset")
-        env = EpisodeScoresInfo(env)
         env = Monitor(env, filename=monitor_file, info_keywords=MONITOR_KEYS)
         env = ReplayableEpisodes(env, seed, rank)
         env.action_space.seed(seed + rank)
@@ -152,9 +180,11 @@ def make_env_fn(env_kwargs: Mapping[str, Any], rank: int, seed: int,
 
 
 def make_vec_env(env_kwargs: Mapping[str, Any], n_envs: int, seed: int,
-                 monitor_dir: Path | None = None, tag: str = "run", frame_stack: int = 1):
+                 monitor_dir: Path | None = None, tag: str = "run", frame_stack: int = 1,
+                 action_repeat: int = 1):
     """``n_envs`` training envs: SubprocVecEnv (spawn), or DummyVecEnv for one; Monitor files
-    ``monitor_dir/<tag>_env<rank>.monitor.csv``; ``frame_stack`` observations per env."""
+    ``monitor_dir/<tag>_env<rank>.monitor.csv``; ``frame_stack`` observations per env, each
+    decision held ``action_repeat`` steps."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = []
@@ -163,7 +193,7 @@ def make_vec_env(env_kwargs: Mapping[str, Any], n_envs: int, seed: int,
         if monitor_dir is not None:
             monitor_dir.mkdir(parents=True, exist_ok=True)
             mon = str(monitor_dir / f"{tag}_env{rank}")
-        fns.append(make_env_fn(env_kwargs, rank, seed, mon, frame_stack))
+        fns.append(make_env_fn(env_kwargs, rank, seed, mon, frame_stack, action_repeat))
     if n_envs == 1:
         return DummyVecEnv(fns)
     try:

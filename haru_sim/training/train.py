@@ -74,7 +74,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     """Train ``algo`` on ``preset`` for ``timesteps`` env steps (default: the zoo entry's
     ``n_timesteps``) with ``seed``; write everything under ``out_dir`` (see the module doc).
 
-    ``checkpoint_freq`` and ``eval_freq`` count total env steps (over all envs); 0 turns them
+    ``timesteps``, ``checkpoint_freq`` and ``eval_freq`` count the learner's steps over all envs
+    (with ``action_repeat`` k each is k env steps; the Monitor files count env steps); 0 turns them
     off (a final checkpoint is still written, so a longer target can extend the run).
     ``eval_overrides``: env settings of the validation episodes on top of the training ones
     (``{"corpus": ..., "annotations": ...}``: validate on another corpus's ``eval_split``).
@@ -94,12 +95,14 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
         hp["n_envs"] = n_envs
     n_envs = int(hp.pop("n_envs", 1))
     frame_stack = int(hp.pop("frame_stack", 1) or 1)
+    action_repeat = int(hp.pop("action_repeat", 1) or 1)
     target = int(timesteps if timesteps is not None else hp.pop("n_timesteps", 100_000))
     hp.pop("n_timesteps", None)
     if n_envs < 1 or target < 1:
         raise ConfigError(f"need n_envs >= 1 and timesteps >= 1, got {n_envs}, {target}")
-    if frame_stack < 1:
-        raise ConfigError(f"frame_stack must be >= 1, got {frame_stack}", field="frame_stack")
+    for name, value in (("frame_stack", frame_stack), ("action_repeat", action_repeat)):
+        if value < 1:
+            raise ConfigError(f"{name} must be >= 1, got {value}", field=name)
     for name, value in (("checkpoint_freq", checkpoint_freq), ("eval_freq", eval_freq)):
         if value < 0:
             raise ConfigError(f"{name} must be >= 0 (0: off), got {value}", field=name)
@@ -125,6 +128,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config = {"algo": algo, "seed": seed, "n_envs": n_envs, "frame_stack": frame_stack,
+              "action_repeat": action_repeat,
               "obs_columns": list(OBS_COLUMNS), "policy": policy,
               "policy_kwargs": policy_kwargs, "hyperparams": hp, "env_kwargs": env_kwargs,
               "env_id": ENV_ID, "eval": {"split": eval_split, "episodes": n_eval_episodes,
@@ -149,7 +153,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     t0 = time.perf_counter()
     start = ckpt[1] if ckpt else 0
     tag = f"run{start}"
-    venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag, frame_stack=frame_stack)
+    venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag, frame_stack=frame_stack,
+                        action_repeat=action_repeat)
     rng_states = None
     try:
         if ckpt is not None:
@@ -162,7 +167,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
                         policy_kwargs=policy_kwargs, **hp)
             # The columns by name (and the stack) go into every saved zip: a model keeps
             # loading when the contract gains columns (haru_sim.policies.learned).
-            record_observation_layout(model, OBS_COLUMNS, frame_stack)
+            record_observation_layout(model, OBS_COLUMNS, frame_stack, action_repeat)
         formats = ["csv"] + (["stdout"] if verbose else [])
         if _tensorboard_available():
             formats.append("tensorboard")

@@ -24,9 +24,10 @@ def _overrides(corpus, **more):
     return {"corpus": str(corpus), **ENV, **more}
 
 
-@pytest.mark.parametrize("algo, extra, stack", [("ppo", {"frame_stack": 3}, 3),
-                                                ("ppo_lstm", {}, 1)])
-def test_memory_models_record_their_layout_and_act(corpus, tmp_path, algo, extra, stack):
+@pytest.mark.parametrize("algo, extra, stack, repeat", [
+    ("ppo", {"frame_stack": 3, "action_repeat": 3}, 3, 3), ("ppo_lstm", {}, 1, 4)])
+def test_memory_models_record_their_layout_and_act(corpus, tmp_path, algo, extra, stack,
+                                                   repeat):
     from haru_sim.env import HaruMediationEnv
 
     r = train_rl(algo, timesteps=256, seed=0, out_dir=tmp_path / algo, n_envs=1,
@@ -34,8 +35,10 @@ def test_memory_models_record_their_layout_and_act(corpus, tmp_path, algo, extra
                  eval_freq=256, n_eval_episodes=1)
     cfg = json.loads((tmp_path / algo / "config.json").read_text())
     assert cfg["frame_stack"] == stack and cfg["obs_columns"] == list(OBS_COLUMNS)
+    assert cfg["action_repeat"] == repeat
     pol = make_policy("rl", path=str(r.model_path), algo=algo)
     assert pol.columns == OBS_COLUMNS and pol.frame_stack == stack
+    assert pol.action_repeat == repeat
     env = HaruMediationEnv(corpus=str(corpus), split="test", obs_mode="dict", **ENV)
     runs = []
     for _ in range(2):  # the same episode twice: reset clears the stack / the LSTM state
@@ -49,6 +52,9 @@ def test_memory_models_record_their_layout_and_act(corpus, tmp_path, algo, extra
         runs.append(np.array(acts))
     env.close()
     np.testing.assert_array_equal(runs[0], runs[1])
+    # a decision every `repeat` steps, held in between (as the training wrapper holds it)
+    for start in range(0, 30, repeat):
+        assert (runs[0][start:start + repeat] == runs[0][start]).all()
     assert runs[0].shape == (30, 2) and runs[0].min() >= 0 and runs[0].max() <= 2
 
 
@@ -85,7 +91,8 @@ def test_curves_over_seeds_with_levels(corpus, tmp_path):
     assert [r.name for r in runs] == ["seed_0", "seed_1"]
     steps, values = seed_curves(runs, "gaze_correctness", window=2, points=10)
     assert values.shape == (2, 10) and np.isfinite(values).any()
-    assert np.nanmin(values) >= 0 and np.nanmax(values) <= 1 and steps[-1] <= 512
+    # env steps: the learner's 512 steps, each held for ppo.yml's action_repeat of 4
+    assert np.nanmin(values) >= 0 and np.nanmax(values) <= 1 and 512 < steps[-1] <= 4 * 512
     levels = scripted_levels(["reactive"], runs[0] / "config.json", n_episodes=1)
     assert set(levels["reactive"]) == {"gaze_correctness", "inappropriate", "balance"}
     png = plot_algorithm_curves({"ppo": runs}, tmp_path / "fig" / "rl_test.png", levels=levels,

@@ -68,11 +68,15 @@ def _record_start(seen: list[int]):
 # --- configuration ----------------------------------------------------------------------------
 
 def test_hyperparams_and_overrides():
-    for algo in ("ppo", "a2c", "dqn"):
+    for algo in ("ppo", "a2c", "dqn", "ppo_lstm"):
         hp = load_hyperparams(algo)
-        assert hp["env_kwargs"]["action_mode"] == "discrete"
+        # DQN needs Discrete(9); the others act in the factorised MultiDiscrete([3, 3])
+        assert hp["env_kwargs"].get("action_mode", "multidiscrete") == (
+            "discrete" if algo == "dqn" else "multidiscrete")
         assert hp["env_kwargs"]["physics"] == "kinematic" and hp["env_kwargs"]["motor_rate_hz"] == 20
-        assert hp["n_envs"] >= 1 and hp["n_timesteps"] > 0 and hp["policy"] == "MlpPolicy"
+        assert hp["env_kwargs"]["reward_gaze_baseline"] == 1.0  # the designed reward
+        assert hp["n_envs"] >= 1 and hp["n_timesteps"] > 0
+        assert hp["policy"] == ("MlpLstmPolicy" if algo == "ppo_lstm" else "MlpPolicy")
     hp = apply_overrides(load_hyperparams("ppo"), {"physics": "mujoco", "env.episode_seconds": 9,
                                                    "learning_rate": "1e-3"})
     assert hp["env_kwargs"]["physics"] == "mujoco" and hp["env_kwargs"]["episode_seconds"] == 9
@@ -242,8 +246,8 @@ def _assert_same_weights(a, b, algo: str) -> None:
     ("ppo", 400, 384, PPO_SMALL),
     # DQN: its replay buffer and exploration schedule resume too.
     ("dqn", 350, 256, {"learning_starts": 100, "buffer_size": 1000}),
-    # Stacked frames: the replayed episode rebuilds each env's stack.
-    ("ppo", 400, 384, {**PPO_SMALL, "frame_stack": 3}),
+    # Stacked frames and held decisions: the replayed episode rebuilds each env's stack.
+    ("ppo", 400, 384, {**PPO_SMALL, "frame_stack": 3, "action_repeat": 2}),
     # RecurrentPPO: the LSTM states the next rollout starts from are in the checkpoint.
     ("ppo_lstm", 400, 384, PPO_SMALL),
 ])

@@ -162,7 +162,7 @@ def register(subparsers) -> None:
     e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
     e.add_argument("--baseline", default=None,
                    help="one of --agents, which the differences are paired against "
-                        "(default: reactive when evaluated)")
+                        "(default: reactive_tuned, else reactive, when evaluated)")
     e.add_argument("--bound", default=None,
                    help="one of --agents: the upper bound whose headroom over the baseline "
                         "each agent's share is of (default: ceiling when evaluated)")

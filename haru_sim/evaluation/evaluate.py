@@ -44,7 +44,9 @@ from haru_sim.evaluation.spec import EpisodeSpec, ResolvedSpec, SpecResolver
 from haru_sim.evaluation.windows import Windows, check_mode, plan_windows
 
 RESULTS = "results.jsonl"
-#: The agent the differences are paired against when none is named (if it is evaluated).
+#: The agent the differences are paired against when none is named: the first of these that
+#: is evaluated (the tuned reactive baseline before the untuned one), else no differences.
+BASELINE_PREFERENCE: tuple[str, ...] = ("reactive_tuned", "reactive")
 DEFAULT_BASELINE = "reactive"
 #: The agent whose headroom over the baseline is shared out when none is named.
 DEFAULT_BOUND = "ceiling"
@@ -261,7 +263,8 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     (``--set``). ``windows``: "disjoint" (each dialogue tiled into windows that do not
     overlap, every seed on each) or "drawn" (see :mod:`haru_sim.evaluation.windows`).
     ``baseline`` is the agent the differences are paired against; it must be one of
-    ``agents`` (None: ``reactive`` when it is evaluated, else no differences). ``bound``: the
+    ``agents`` (None: ``reactive_tuned``, else ``reactive``, when evaluated; else no
+    differences). ``bound``: the
     agent whose headroom over the baseline the other agents' shares are of (``headroom.md``;
     None: ``ceiling`` when it is evaluated with the baseline)."""
     check_mode(windows)
@@ -274,7 +277,7 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     if len(set(names)) != len(names):
         raise ConfigError(f"agents must have distinct names, got {names}", field="agents")
     if baseline is None:
-        baseline = DEFAULT_BASELINE
+        baseline = next((b for b in BASELINE_PREFERENCE if b in names), DEFAULT_BASELINE)
     elif baseline not in names:
         raise ConfigError(f"baseline {baseline!r} is not one of the evaluated agents {names}; "
                           "add it to the agents or choose one of them", field="baseline")

@@ -158,6 +158,16 @@ def test_evaluate_resumes_without_rerunning(tmp_path):
                                      agent_params={"hangover_s": 0.1}).key()
 
 
+def test_the_tuned_baseline_is_the_default_one(tmp_path):
+    kw = dict(seeds=(0,), episode_fn=fake_episode, dialogues=["d0", "d1", "d2"],
+              progress=False, n_boot=50, windows="drawn")
+    r = evaluate(["reactive", "reactive_tuned", "mmvap"], out_dir=tmp_path / "a", **kw)
+    assert r.baseline == "reactive_tuned"
+    assert all(row.n_paired == 3 for row in r.rows
+               if row.agent != "reactive_tuned" and row.metric == "gaze_correctness")
+    assert evaluate(["reactive", "mmvap"], out_dir=tmp_path / "b", **kw).baseline == "reactive"
+
+
 def test_run_specs_survives_a_half_written_line(tmp_path):
     CALLS.clear()
     path = tmp_path / RESULTS

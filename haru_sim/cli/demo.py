@@ -101,9 +101,10 @@ def _test_sessions(corpus: Path) -> list[str]:
 
 def _annotate(corpus: Path, model: Path, out: Path, workers: int) -> int:
     from haru_sim.env.builtin_data import annotate_sessions
-    from haru_sim.vap.evaluate import annotation_path
+    from haru_sim.vap.evaluate import annotation_path, stale_annotation
 
-    todo = [s for s in _test_sessions(corpus) if not annotation_path(out, s).exists()]
+    # Missing files, and files written before the contract's last VAP column (re-annotated).
+    todo = [s for s in _test_sessions(corpus) if stale_annotation(annotation_path(out, s))]
     if not todo:
         print(f"{out}: every test session is annotated")
         return 0

@@ -176,7 +176,9 @@ REANNOTATE_HINT = ("re-annotate: `haru-sim vap annotate --corpus CORPUS --model 
 def stale_annotation(path: str | Path) -> str | None:
     """Why the annotation file ``path`` cannot be read as today's contract (a missing array, a
     ``p_silence`` of another ``P_SILENCE_BINS``), or None when it is current. An unreadable
-    file is stale too."""
+    file is stale too, and a missing one is "no such file"."""
+    if not Path(path).is_file():
+        return "no such file"
     try:
         with np.load(path) as z:
             missing = [k for k in ANNOTATION_KEYS if k not in z.files]

@@ -298,6 +298,7 @@ def test_annotate_rewrites_stale_files_and_keeps_current_ones(tiny_corpus, tmp_p
 
     model, d = _tiny_va_model(), tiny_corpus["tiny-0"]
     path = tmp_path / "tiny-0.npz"
+    assert stale_annotation(path) == "no such file"
     np.savez(path, va_probs=np.zeros((3, 2), np.float32))
     assert "p_silence" in stale_annotation(path)
     assert annotate(model, [d], tmp_path).written == [path]

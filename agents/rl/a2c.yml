@@ -6,6 +6,7 @@ haru_sim/Mediation-v0:
   policy_kwargs: {net_arch: [64, 64]}
   frame_stack: 4
   action_repeat: 4
+  intervention_prior: 0.98    # start with P(no intervention) = 0.98 (haru_sim/training/priors.py)
   env_kwargs:
     # action_mode: multidiscrete (the env's default): gaze and intervention factorised
     physics: kinematic        # the fast settings: no MuJoCo dynamics ...

@@ -22,11 +22,11 @@ haru_sim/Mediation-v0:
     reward_head_motion: -0.01
   learning_rate: 1.0e-4
   buffer_size: 100000
-  learning_starts: 5000       # about 4 episodes of random play before the first update
+  learning_starts: 1000       # about 3 episodes (300 decisions each) of random play first
   batch_size: 64
   train_freq: 4
   gradient_steps: 1
-  target_update_interval: 2000
+  target_update_interval: 500
   exploration_fraction: 0.2
   exploration_final_eps: 0.05
   gamma: 0.99

@@ -1,7 +1,8 @@
 # PPO (rl-baselines3-zoo style: one entry per env id; every key other than n_envs,
 # n_timesteps, policy, policy_kwargs, frame_stack and env_kwargs is a PPO keyword).
-# An episode is a 60 s window at 20 Hz = 1200 steps; an intervention's verdict arrives 1 s
-# (20 steps) after it starts, so gamma 0.99 (horizon ~100 steps = 5 s) spans it.
+# An episode is a 60 s window at 20 Hz = 1200 control steps = 300 decisions (action_repeat 4);
+# an intervention's verdict arrives 1 s (5 decisions) after it starts; gamma 0.99 (a horizon of
+# ~100 decisions = 20 s) spans it and the turn that follows.
 haru_sim/Mediation-v0:
   n_envs: 1
   n_timesteps: 300000
@@ -9,6 +10,7 @@ haru_sim/Mediation-v0:
   policy_kwargs: {net_arch: [64, 64]}
   frame_stack: 4              # the last 4 decisions' observations (0.8 s): onsets and trends
   action_repeat: 4            # a decision every 4 control steps (0.2 s): coherent exploration
+  intervention_prior: 0.98    # start with P(no intervention) = 0.98 (haru_sim/training/priors.py)
   env_kwargs:
     # action_mode: multidiscrete (the env's default): gaze and intervention factorised
     physics: kinematic        # the fast settings: no MuJoCo dynamics ...

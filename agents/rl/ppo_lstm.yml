@@ -4,6 +4,7 @@ haru_sim/Mediation-v0:
   n_envs: 1
   n_timesteps: 300000
   action_repeat: 4
+  intervention_prior: 0.98    # start with P(no intervention) = 0.98 (haru_sim/training/priors.py)
   policy: MlpLstmPolicy
   policy_kwargs: {net_arch: [64], lstm_hidden_size: 64, enable_critic_lstm: false,
                   shared_lstm: true}

@@ -8,6 +8,7 @@
       env_kwargs: {physics: kinematic, motor_rate_hz: 20}
       frame_stack: 4            # optional: the last 4 observations (as the zoo's key)
       action_repeat: 4          # optional: a decision every 4 control steps (frame skip)
+      intervention_prior: 0.98  # optional: start with P(no intervention) = 0.98
       learning_rate: 3.0e-4     # every other key is a keyword of the SB3 algorithm
 """
 
@@ -27,7 +28,7 @@ from haru_sim.policies.learned import algo_class
 HYPERPARAMS_DIR = AGENTS_DIR / "rl"
 #: Keys of a zoo entry that are not keywords of the algorithm.
 ZOO_KEYS: tuple[str, ...] = ("n_envs", "n_timesteps", "policy", "env_kwargs", "policy_kwargs",
-                             "frame_stack", "action_repeat")
+                             "frame_stack", "action_repeat", "intervention_prior")
 # YAML 1.1 reads "1e-4" (no dot) as a string: such values are taken as floats.
 _FLOAT_RE = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 

@@ -39,6 +39,7 @@ from haru_sim.training.checkpoints import (
 )
 from haru_sim.training.envs import TRAIN_SPACES, make_vec_env
 from haru_sim.training.hyperparams import apply_overrides, check_algo_kwargs, load_hyperparams
+from haru_sim.training.priors import apply_intervention_prior
 from haru_sim.training.validation import make_validation_callback, validation_specs
 
 #: The eval env's seed offset from the run's seed (its episodes differ from training's).
@@ -96,6 +97,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     n_envs = int(hp.pop("n_envs", 1))
     frame_stack = int(hp.pop("frame_stack", 1) or 1)
     action_repeat = int(hp.pop("action_repeat", 1) or 1)
+    prior = hp.pop("intervention_prior", None)
     target = int(timesteps if timesteps is not None else hp.pop("n_timesteps", 100_000))
     hp.pop("n_timesteps", None)
     if n_envs < 1 or target < 1:
@@ -128,7 +130,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config = {"algo": algo, "seed": seed, "n_envs": n_envs, "frame_stack": frame_stack,
-              "action_repeat": action_repeat,
+              "action_repeat": action_repeat, "intervention_prior": prior,
               "obs_columns": list(OBS_COLUMNS), "policy": policy,
               "policy_kwargs": policy_kwargs, "hyperparams": hp, "env_kwargs": env_kwargs,
               "env_id": ENV_ID, "eval": {"split": eval_split, "episodes": n_eval_episodes,
@@ -168,6 +170,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
             # The columns by name (and the stack) go into every saved zip: a model keeps
             # loading when the contract gains columns (haru_sim.policies.learned).
             record_observation_layout(model, OBS_COLUMNS, frame_stack, action_repeat)
+            if prior is not None:  # interventions are rare (haru_sim.training.priors)
+                apply_intervention_prior(model, float(prior))
         formats = ["csv"] + (["stdout"] if verbose else [])
         if _tensorboard_available():
             formats.append("tensorboard")

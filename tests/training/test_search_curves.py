@@ -100,3 +100,36 @@ def test_curves_over_seeds_with_levels(corpus, tmp_path):
     assert png.is_file() and png.stat().st_size > 10_000
     with pytest.raises(ConfigError, match="no training runs"):
         seed_runs(tmp_path / "nothing")
+
+
+@pytest.mark.parametrize("space", ["multidiscrete", "discrete"])
+def test_intervention_prior_sets_the_starting_probability(space):
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import A2C, DQN
+
+    from haru_sim.mediation.contract import decode_discrete
+    from haru_sim.training.priors import apply_intervention_prior
+
+    class Probe(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (5,), np.float32)
+        action_space = (gym.spaces.MultiDiscrete([3, 3]) if space == "multidiscrete"
+                        else gym.spaces.Discrete(9))
+
+    model = A2C("MlpPolicy", Probe(), device="cpu", seed=0)
+    apply_intervention_prior(model, 0.98)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (64, 5)), dtype=torch.float32)
+    dist = model.policy.get_distribution(obs).distribution
+    if space == "multidiscrete":
+        gaze, iv = (d.probs.detach().numpy() for d in dist)
+        np.testing.assert_allclose(gaze, 1 / 3, atol=0.02)  # the gaze keeps its uniform start
+        np.testing.assert_allclose(iv[:, 0], 0.98, atol=0.005)
+    else:
+        probs = dist.probs.detach().numpy()
+        none = sum(probs[:, i] for i in range(9) if decode_discrete(i)[1] == 0)
+        np.testing.assert_allclose(none, 0.98, atol=0.005)
+    with pytest.raises(ConfigError, match=r"in \(0, 1\)"):
+        apply_intervention_prior(model, 1.0)
+    if space == "discrete":
+        with pytest.raises(ConfigError, match="policy-gradient"):
+            apply_intervention_prior(DQN("MlpPolicy", Probe(), device="cpu"), 0.9)

@@ -66,13 +66,15 @@ class BuiltinCorpus:
     seed: int = 0
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2)
     face_size: int = 64
-    version: int = 2  # 2: face crops from the render table (haru_sim.robot.face_table)
+    version: int = 1
 
 
 #: The built-in corpora by name. Dialogues are a little over the presets' 60 s episodes.
 BUILTIN: dict[str, BuiltinCorpus] = {
     "synth_small": BuiltinCorpus(minutes=5.25, dialogue_minutes=1.05, seed=0,
-                                 version=2),  # v2: annotations carry p_silence
+                                 # v2: annotations carry p_silence; face crops interpolated
+                                 # from the render table (haru_sim.robot.face_table)
+                                 version=2),
 }
 
 

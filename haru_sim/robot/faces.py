@@ -19,6 +19,12 @@ slower with Mesa's software renderer (and moved a few edge pixels); the cost is 
 itself (the people's primitives at MuJoCo's default tessellation), which this cannot change
 without changing the pixels.
 
+That is about 2 ms a crop (10x real time for two people at 25 fps). The corpus's face streams
+(:func:`render_session_faces`) instead interpolate a render table of these crops over a grid
+of poses (:mod:`haru_sim.robot.face_table`, about 0.1 ms a crop; poses off its grid are
+drawn), built once per machine into the user cache by :func:`ensure_face_table`;
+``exact=True`` draws every crop.
+
 :func:`render_face_reference` keeps the straightforward path (the whole scene through
 :class:`SceneRenderer`, one crop at a time) for tests and the benchmark.
 """

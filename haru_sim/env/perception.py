@@ -81,6 +81,7 @@ frames, which is what is done (the tests check that the two agree).
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections import OrderedDict, deque
 from collections.abc import Mapping
@@ -480,25 +481,65 @@ class OraclePerception(Perception):
         self.rows = np.repeat(NEUTRAL_VAP_ROW[None], len(self.rows), axis=0)
         self._fifo = DelayLine(self.delay_frames)
         self._done = 0
+        self._played = (None, 0, np.zeros((0, len(VAP_BLOCK)), np.float32))
 
     def advance(self, frames_done: int, faces_visible: tuple[bool, bool]) -> None:
         conv = self._conversation
         stop = min(frames_done, len(self.rows))
         if conv is None or self._done >= stop:
             return
+        hz, first = self.frame_hz, self._done
+        # The usual case: the recording plays, nobody is held and the robot is silent. Then
+        # every frame inside the current play span has a window that is the recording shifted
+        # by the span's offset (past and future alike), rows computed in batches of seconds.
+        span = conv.spans[-1] if conv.spans else None
+        plain = (span is not None and span.kind == "play" and not conv.holding
+                 and not conv.robot_speaking)
+        split = stop if not plain else min(max(first, int(math.ceil(span.t0 * hz - 1e-6))), stop)
+        rows = []
+        if split > first:
+            rows.append(self._simulated_rows(first, split))
+        if split < stop:
+            rows.append(self._played_rows(split, stop, span.r0 - span.t0))
+        for j, row in enumerate(np.concatenate(rows), start=first):
+            self.rows[j] = self._fifo.push(row)
+        self._done = stop
+
+    def _simulated_rows(self, first: int, stop: int) -> np.ndarray:
+        """Rows of frames ``first .. stop - 1`` from :func:`future_without_robot` now."""
         from haru_sim.dialogue.model import segments_to_frames
         from haru_sim.vap.codebook import ProjectionCodebook
 
-        hz, first = self.frame_hz, self._done
+        hz = self.frame_hz
         m = stop - first + ProjectionCodebook(hz).horizon + 1
-        segs = future_without_robot(conv, (first + m) / hz)
+        segs = future_without_robot(self._conversation, (first + m) / hz)
         t0 = first / hz
         va = np.stack([segments_to_frames(s[s[:, 1] > t0] - t0, m, hz) for s in segs],
                       axis=1).astype(np.float32)
-        rows = np.clip(oracle_rows(va, stop - first, hz, self._tables), 0.0, 1.0)
-        for j, row in enumerate(rows, start=first):
-            self.rows[j] = self._fifo.push(row)
-        self._done = stop
+        return np.clip(oracle_rows(va, stop - first, hz, self._tables), 0.0, 1.0)
+
+    def _played_rows(self, first: int, stop: int, offset: float,
+                     batch_s: float = 5.0) -> np.ndarray:
+        """Rows of frames ``first .. stop - 1`` when episode time ``t`` shows recording time
+        ``t + offset`` over all their windows (batched: one computation per ``batch_s``)."""
+        from haru_sim.dialogue.model import segments_to_frames
+        from haru_sim.vap.codebook import ProjectionCodebook
+
+        hz, conv = self.frame_hz, self._conversation
+        key, start, batch = self._played
+        if key != offset or first < start or stop > start + len(batch):
+            n = max(stop - first, int(round(batch_s * hz)))
+            m = n + ProjectionCodebook(hz).horizon + 1
+            t0 = first / hz
+            va = []
+            for seg in conv.segments:  # the recording (silent after its end), in episode time
+                seg = np.minimum(seg[seg[:, 0] < conv.recording_end_s], conv.recording_end_s)
+                va.append(segments_to_frames(seg - offset - t0, m, hz))
+            batch = np.clip(oracle_rows(np.stack(va, axis=1).astype(np.float32), n, hz,
+                                        self._tables), 0.0, 1.0)
+            self._played = (offset, first, batch)
+            start = first
+        return batch[first - start:stop - start]
 
 
 # ---- voice activity only -------------------------------------------------------------------

@@ -307,14 +307,14 @@ def test_annotate_rewrites_stale_files_and_keeps_current_ones(tiny_corpus, tmp_p
 
 
 # ---- closed loop: the oracle reads the simulated future ---------------------------------------
-def _closed_loop_oracle(dialogue, prompt_step, n_steps, latency_s=0.0):
+def _closed_loop_oracle(dialogue, prompt_step, n_steps, latency_s=0.0, gap_s=0.5):
     """Drive a ClosedLoopConversation and an oracle as the task does (prompt to A at
-    ``prompt_step``, 1 s; response gap exactly 0.5 s); return (oracle, conversation)."""
+    ``prompt_step``, 1 s; response gap exactly ``gap_s``); return (oracle, conversation)."""
     from haru_sim.env.response import ClosedLoopConversation, ResponseConfig
 
     dt, hz = 0.05, 50.0
     conv = ClosedLoopConversation(dialogue.va, start_s=0.0, recording_end_s=dialogue.duration,
-                                  config=ResponseConfig(gap_min_s=0.5, gap_max_s=0.5),
+                                  config=ResponseConfig(gap_min_s=gap_s, gap_max_s=gap_s),
                                   rng=np.random.default_rng(0))
     p = OraclePerception(latency_s=latency_s)
     p.reset(Episode(dialogue, 0.0, n_steps * dt), np.random.default_rng(0))
@@ -353,6 +353,24 @@ def test_closed_loop_oracle_sees_the_hold_not_the_recording():
     # During the hold (3.5-4.1 s) everyone is silent and the oracle knows B resumes at 4.1 s.
     assert np.all(p.rows[175:205, :2] == 0)
     assert p.rows[190, VAP_BLOCK.index("p_now_B")] == 1.0 and p.rows[190, P_SILENCE] == 0.0
+
+
+def test_closed_loop_oracle_batches_equal_the_frame_by_frame_future(monkeypatch):
+    from haru_sim.dialogue.model import Dialogue, DialogueMeta
+    from haru_sim.env.perception import oracle_rows
+
+    # A gap of 0.513 s: after the hold, episode and recording frames no longer line up.
+    d = Dialogue(DialogueMeta(id="hold"), 12.0,
+                 (np.array([[0.0, 2.0], [7.0, 8.0], [8.6, 9.3]]), np.array([[3.5, 5.0]])))
+    fast, conv = _closed_loop_oracle(d, prompt_step=52, n_steps=200, gap_s=0.513)
+    np.testing.assert_allclose(conv.sim_segments(1), [[4.113, 5.613]])
+    simulated = oracle_rows(conv.va_frames(50.0, 1000), 500, 50.0)
+    np.testing.assert_allclose(fast.rows[130:500], simulated[130:500], atol=1e-6)
+    # The played spans' batches give what the frame-by-frame rollout gives.
+    monkeypatch.setattr(OraclePerception, "_played_rows",
+                        lambda self, first, stop, offset: self._simulated_rows(first, stop))
+    slow, _ = _closed_loop_oracle(d, prompt_step=52, n_steps=200, gap_s=0.513)
+    np.testing.assert_array_equal(fast.rows, slow.rows)
 
 
 def test_closed_loop_oracle_with_latency_is_the_same_rows_shifted():

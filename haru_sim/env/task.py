@@ -38,8 +38,9 @@ covered). What reads what:
 - the per-step **gaze reward** reads the recording's expected gaze at the recording time the
   step starts at: an approximation, since the expected gaze also depends on who speaks next,
   which in closed loop is not known yet (the scores use the simulated conversation);
-- **perception** rows (precomputed, oracle, va_only) and the interaction statistics over them
-  are read at the mapped recording frame (see :class:`MediationTask`).
+- **perception** rows (precomputed, va_only, calibrated) and the interaction statistics over
+  them are read at the mapped recording frame (see :class:`MediationTask`); the oracle and
+  live perception compute theirs in episode time from the simulated conversation.
 """
 
 from __future__ import annotations
@@ -171,9 +172,9 @@ class MediationTask:
     before the held onset repeats (the recording there is a mutual silence, as the simulated
     conversation is), after a skip the rows continue from the recording's state after it
     (their history, and the latency FIFO, are the recording's, not the simulated one's). The
-    oracle reads the recording's future at the mapped time, not the re-simulated future (the
-    robot's later interventions may still change it). The interaction statistics are computed
-    causally over the rows as observed.
+    oracle is handed the conversation (``Perception.follow``) and reads the simulated future
+    assuming the robot says nothing more (``haru_sim.env.perception.OraclePerception``). The
+    interaction statistics are computed causally over the rows as observed.
     """
 
     def __init__(self, config: EnvConfig, perception: Perception,

@@ -35,6 +35,7 @@ from haru_sim.vap.probabilities import (
     dialog_state_probs,
     p_future,
     p_now,
+    p_silence,
     semantic_loss,
 )
 from haru_sim.vap.zero_shot import (
@@ -77,6 +78,7 @@ __all__ = [
     "p_bc",
     "p_future",
     "p_now",
+    "p_silence",
     "semantic_loss",
     "tune_threshold",
     "weighted_f1",

@@ -96,3 +96,32 @@ def test_episode_longer_than_the_dialogue_is_an_error(make_env):
     env = make_env(episode_seconds=None)  # null: the whole dialogue
     env.reset(seed=0)
     assert env.episode.duration_s == pytest.approx(24.0)
+
+
+def test_p_silence_is_one_vap_column_with_a_neutral_value_and_an_annotation_array():
+    block = contract.OBS_BLOCKS["vap"]
+    assert block.columns[-1] == "p_silence" and len(contract.NEUTRAL_VAP_ROW) == len(block)
+    assert contract.NEUTRAL_VAP_ROW[block.index("p_silence")] == 0.0  # nothing perceived yet
+    assert contract.P_SILENCE_BINS == 3
+    assert "p_silence" in contract.ANNOTATION_KEYS
+    rows = np.random.default_rng(0).random((7, len(block))).astype(np.float32)
+    arrays = contract.annotation_arrays(rows)
+    assert set(arrays) == set(contract.ANNOTATION_KEYS) and arrays["p_silence"].shape == (7,)
+    np.testing.assert_array_equal(contract.vap_row_block(arrays), rows)
+    by_stem = {contract.ANNOTATION_STEMS[k]: v for k, v in arrays.items()}
+    np.testing.assert_array_equal(contract.vap_row_block(by_stem), rows)
+    with pytest.raises(ConfigError, match="p_silence"):
+        contract.vap_row_block({k: v for k, v in arrays.items() if k != "p_silence"})
+
+
+def test_every_mode_observes_p_silence_in_range(make_env):
+    for mode in ("precomputed", "oracle", "va_only"):
+        for response in ("open_loop", "closed_loop"):
+            env = make_env(perception=mode, response=response)
+            env.reset(seed=1)
+            values = []
+            for k in range(40):
+                obs, *_ = env.step(np.array([2, 1 if k == 10 else 0]))
+                values.append(contract.ObsView(obs)["p_silence"])
+            assert all(0.0 <= v <= 1.0 for v in values), (mode, response)
+            assert len(set(values)) > 1, (mode, response)  # it moves with the conversation

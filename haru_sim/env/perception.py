@@ -21,7 +21,9 @@ future, calibrated from its simulated bin probabilities, the heuristic as stated
   episode advances. Its input is degraded as the scenario says: white Gaussian noise added to
   each channel at ``audio_snr_db`` relative to that channel's speech RMS (over its voice-active
   frames in the episode), faces delayed by ``av_desync_s`` (the face frame shown at time t is
-  the one recorded at t - desync), each face frame dropped with probability ``face_dropout``,
+  the one recorded at t - desync), each face frame dropped with probability ``face_dropout``
+  (drawn per episode face frame: the frame shown at episode frame k is dropped when the
+  quality block reports face k dropped, whichever recording frame the clock maps it to),
   and a face outside the robot's eye camera view (``haru_sim.robot.gaze.face_in_eye_view``,
   evaluated at the control step in which the frame arrives) masked. ``p_bc`` is
   ``haru_sim.vap.zero_shot.p_bc`` of the predicted distribution. Closed loop (the task sets

@@ -34,6 +34,14 @@ from haru_sim.dialogue.synth import (
 from haru_sim.dialogue.synth.cues import face_cues
 
 
+def _cpu_with_children() -> float:
+    """CPU seconds of this process and of its children that have been waited for."""
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def main(minutes: float = 3.0) -> None:
     seconds = minutes * 60
     t = time.perf_counter()
@@ -82,12 +90,12 @@ def main(minutes: float = 3.0) -> None:
 
     cache = tempfile.TemporaryDirectory()
     os.environ["HARU_SIM_CACHE"] = cache.name  # the corpus steps below use this table too
-    t, c = time.perf_counter(), time.process_time()
+    t, c = time.perf_counter(), _cpu_with_children()
     with mp.get_context("spawn").Pool(2, initializer=_worker_init, initargs=(64,)) as pool:
         folder = ensure_face_table(size=64, map_fn=pool.map)
         pool.close()
         pool.join()
-    build_dt, build_cpu = time.perf_counter() - t, time.process_time() - c
+    build_dt, build_cpu = time.perf_counter() - t, _cpu_with_children() - c
     table = FaceTable.load(folder)
     nodes = 2 * int(np.prod(table.grid.shape))
 
@@ -119,14 +127,15 @@ def main(minutes: float = 3.0) -> None:
                           ("render table", tab_dt, tab_cpu)):
         print(f"face crops 64x64, {name:20s}: {crops / dt:7.0f} crops/s, {crops / dt / 50:6.1f}x "
               f"real time per process ({dt / crops * 1e3:.3f} ms per crop wall, "
-              f"{cpu / crops * 1e3:.3f} ms CPU; 2 people at 25 fps)")
+              f"{cpu / crops * 1e3:.3f} ms CPU: {2 * crops / cpu / 50:.0f}x on two idle cores; "
+              f"2 people at 25 fps)")
     print(f"face crops, direct vs old pixels   : {differing} of {crops * 64 * 64} differ")
     error = np.concatenate([np.abs(tabled[p].astype(int) - new[p]).ravel() for p in "AB"])
     print(f"face crops, table vs direct pixels : mean |difference| {error.mean():.2f} grey levels "
           f"of 255, {100 * (error > 32).mean():.2f} % of pixels off by more than 32, "
           f"max {error.max()}")
     print(f"face render table build (once)     : {build_dt:.1f} s wall, 2 processes, {nodes} "
-          f"renders ({build_cpu:.1f} s CPU in this process)")
+          f"renders ({build_cpu:.1f} s CPU with the workers' start)")
 
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
@@ -139,11 +148,14 @@ def main(minutes: float = 3.0) -> None:
 
         sessions = [Path(tmp) / s for s in Corpus.open(tmp).sessions]
         for name, exact in (("render table", False), ("drawn directly", True)):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), _cpu_with_children()
             render_session_faces(sessions, workers=2, exact=exact)
-            dt = time.perf_counter() - t
+            dt, cpu = time.perf_counter() - t, _cpu_with_children() - c
+            # CPU time (this process and its joined workers) does not depend on how busy the
+            # machine is: 2 * minutes / CPU is the idle two-core figure.
             print(f"corpus face streams, 2 workers, {name:14s}: {2 * seconds / dt:7.1f}x real time "
-                  f"({dt:.2f} s for {2 * minutes:g} min incl. process start and compressed writes)")
+                  f"({dt:.2f} s for {2 * minutes:g} min incl. process start and compressed writes; "
+                  f"{cpu:.1f} s CPU, so {2 * 2 * seconds / cpu:.0f}x on two idle cores)")
 
         wav = Path(tmp) / "long.wav"
         block = (0.05 * np.random.default_rng(0).standard_normal((60 * 16000, 2))).astype(np.float32)

@@ -5,14 +5,18 @@ A person's crop depends on four numbers only: head yaw, pitch, roll and jaw open
 camera is fixed and it sees only their own body; :meth:`FaceTable.build` checks that). The
 table holds a direct render (:class:`~haru_sim.robot.faces.FaceRenderer`) at every node of a
 grid over those four (:class:`FaceGrid`); a crop is the multilinear interpolation of the 16
-renders around its pose. That costs about 0.2 ms a crop instead of 1.5-2.5 ms of software
+renders around its pose. That costs about 0.1 ms a crop instead of 1.5-2.5 ms of software
 OpenGL, so the corpus's face streams render far faster than real time, and a pose outside the
 grid is drawn directly. Deterministic: the same poses give the same bytes.
 
 What it costs in pixels: the interpolated crop is the direct render's edges softened over a
 sub-pixel distance (the grid steps move the nose tip and the chin about one pixel at 64 px).
-``benchmarks/bench_synthesis.py`` prints the difference against direct renders on the same
-poses (mean absolute difference about 1.5 grey levels of 255 at 64 px).
+Measured at 64 px against direct renders of the same poses: a mean absolute difference of 1.3
+grey levels (of 255) on a synthetic corpus's cue tracks, 1.2 % of the pixels off by more than
+32, all on edges (``benchmarks/bench_synthesis.py`` prints it for random poses: about 1.7).
+The shipped audio+face MM-VAP, trained on direct renders, scores a 10-minute corpus rendered
+either way alike: the same zero-shot event F1 in five of six columns, BC-pred 0.830 against
+0.816 direct; its floor probabilities differ by 0.005 on average.
 
 The default grid covers the synthetic corpus's cue tracks (:mod:`haru_sim.dialogue.synth.cues`):
 yaw within 0.65 rad of facing the partner, pitch within 0.16 rad (nods included), roll within

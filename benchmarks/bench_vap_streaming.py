@@ -10,8 +10,9 @@ Figures: per-frame latency (median, 99th percentile), real-time factor (mean com
 frame / 20 ms; <= 0.2 is the target), peak resident memory of a process that runs only that
 approach, the size of the streaming state, and how far each approach's outputs are from the
 offline pass over the whole stream. Then the model's training cost (forward + backward) per
-hour of two-speaker audio, one thread. Each approach runs in its own spawned process, so the
-peak-memory figures do not mix.
+hour of two-speaker audio, one thread. Last, the per-frame time of the tests' tiny model
+(under 20 ms: it keeps up with 50 Hz; a timing, so checked here and not in a unit test). Each
+approach runs in its own spawned process, so the peak-memory figures do not mix.
 
     .venv/bin/python benchmarks/bench_vap_streaming.py            # ~1-2 min
     .venv/bin/python benchmarks/bench_vap_streaming.py --quick    # a few seconds

@@ -41,10 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the shipped defaults: predictive "
                                     "mediation vs. the reactive silence baseline")
     p.add_argument("--corpus", type=Path, default=_work_root() / "corpora" / "synth_eval",
-                   help="evaluation corpus folder (made if missing)")
+                   help="evaluation corpus folder, made if missing (default: %(default)s)")
     p.add_argument("--minutes", type=float, default=42.0, help="minutes of dialogue to make")
     p.add_argument("--corpus-seed", type=int, default=1, help="seed of the evaluation corpus")
-    p.add_argument("--model", type=Path, default=DEFAULT_MODEL, help="MM-VAP model file")
+    p.add_argument("--model", type=Path, default=DEFAULT_MODEL,
+                   help="MM-VAP model file (default: the shipped audio+face model)")
     p.add_argument("--agents", default=DEFAULT_AGENTS,
                    help="comma-separated agents (names in agents/ or YAML files; default "
                         f"{DEFAULT_AGENTS})")
@@ -53,7 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: reactive)")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--out", type=Path, default=_work_root() / "out" / "demo")
+    p.add_argument("--out", type=Path, default=_work_root() / "out" / "demo",
+                   help="results folder (default: %(default)s)")
     p.set_defaults(func=_demo)
 
 

@@ -42,5 +42,5 @@ def test_episode_equals_the_recorded_reference(case, recorded, tiny_corpus, tiny
     assert {k: scores[k] for k in ref["scores"]} == ref["scores"]
     assert scores["covered_opportunities"] == (ref["scores"]["opportunities"]
                                                - ref["scores"]["missed_opportunities"])
-    if ref["scores"]["shifts"]:
-        assert scores["quick_shifts"] / scores["shifts"] == ref["scores"]["shift_within_quick"]
+    if scores["moved_shifts"]:  # the share within 300 ms is of the shifts the gaze made
+        assert scores["quick_shifts"] / scores["moved_shifts"] == ref["scores"]["shift_within_quick"]

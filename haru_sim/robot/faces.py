@@ -41,6 +41,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from haru_sim.errors import ConfigError
 from haru_sim.robot import face_table
 from haru_sim.robot.face_table import FaceGrid, FaceTable
 from haru_sim.robot.render import SceneRenderer, _ensure_headless_context
@@ -328,8 +329,15 @@ def ensure_face_table(*, size: int = 64, grayscale: bool = True, grid: FaceGrid 
     target = face_table.table_dir(key)
     if (target / "table.json").is_file():
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(target) + ".lock"):
+    lock = FileLock(str(target) + ".lock")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        lock.acquire()
+    except OSError as exc:
+        raise ConfigError(f"{target.parent}: cannot write the face render table there ({exc}); "
+                          "set HARU_SIM_CACHE to a writable folder, or render with exact=True "
+                          "(every crop drawn)") from None
+    try:
         if (target / "table.json").is_file():  # another process built it while we waited
             return target
         for stale in target.parent.glob(f"{target.name}.tmp-*"):
@@ -345,6 +353,8 @@ def ensure_face_table(*, size: int = 64, grayscale: bool = True, grid: FaceGrid 
             raise RuntimeError(f"face table workers rendered a different scene ({keys} != {key})")
         face_table.write_meta(tmp, grid, partner_yaw)  # last: a folder with table.json is whole
         os.replace(tmp, target)
+    finally:
+        lock.release()
     return target
 
 

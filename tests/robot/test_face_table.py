@@ -3,9 +3,15 @@ render, direct drawing off the grid, built once into the cache (under a lock), d
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
+from filelock import FileLock
 
+from haru_sim.errors import ConfigError
 from haru_sim.robot import face_table
 from haru_sim.robot.face_table import FaceGrid, FaceTable, table_dir, table_key
 from haru_sim.robot.faces import (
@@ -110,6 +116,7 @@ def test_cached_table_is_built_once_and_keyed_by_what_the_pixels_depend_on(tmp_p
     assert len(said) == 1 and folder.parent == tmp_path / "faces"
     assert not list(folder.parent.glob("*.tmp-*"))
     assert ensure_face_table(size=32, grid=SMALL, log=said.append) == folder and len(said) == 1
+    FileLock(str(folder) + ".lock").acquire(timeout=0).lock.release()  # released after building
     loaded = FaceTable.load(folder)
     for p in "AB":  # the same renders as built in this process
         np.testing.assert_array_equal(loaded.frames[p], table.frames[p])
@@ -119,6 +126,11 @@ def test_cached_table_is_built_once_and_keyed_by_what_the_pixels_depend_on(tmp_p
         keys = {table_key(renderer, SMALL), table_key(rgb, SMALL),
                 table_key(renderer, FaceGrid(jaw=(0.0, 1.0)))}
     assert len(keys) == 3
+    # A cache that cannot be written is a clear error.
+    (tmp_path / "a_file").write_text("")
+    monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path / "a_file"))
+    with pytest.raises(ConfigError, match="cannot write the face render table there"):
+        ensure_face_table(size=32, grid=SMALL)
 
 
 def test_corpus_face_streams_come_from_the_table(tmp_path, monkeypatch, renderer):
@@ -146,3 +158,18 @@ def test_corpus_face_streams_come_from_the_table(tmp_path, monkeypatch, renderer
         np.testing.assert_array_equal(g.frames[-1], e.frames[-1])  # off the grid: drawn
         assert np.abs(g.frames.astype(int) - e.frames).mean() < 3.0
     assert face_table.DEFAULT_GRID.shape == (27, 9, 3, 6)
+
+
+def test_two_processes_at_once_build_the_table_once(tmp_path):
+    script = ("from haru_sim.robot.faces import ensure_face_table\n"
+              "from haru_sim.robot.face_table import FaceGrid\n"
+              f"grid = FaceGrid(**{dict(yaw=SMALL.yaw, pitch=SMALL.pitch, roll=SMALL.roll, jaw=SMALL.jaw)!r})\n"
+              "print(ensure_face_table(size=24, grid=grid, log=lambda m: print('BUILT')))\n")
+    env = {**os.environ, "HARU_SIM_CACHE": str(tmp_path), "MUJOCO_GL": "egl"}
+    procs = [subprocess.Popen([sys.executable, "-c", script], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [err[-2000:] for _, err in outs]
+    assert sum(out.count("BUILT") for out, _ in outs) == 1
+    folders = {out.split()[-1] for out, _ in outs}
+    assert len(folders) == 1 and FaceTable.load(folders.pop()).crop_shape == (24, 24)

@@ -48,6 +48,9 @@ def register(subparsers) -> None:
     f.add_argument("dir", help="corpus folder (with manifest.json)")
     f.add_argument("--size", type=int, default=64, help="face crop side in pixels (default 64)")
     f.add_argument("--force", action="store_true", help="re-render sessions that have faces")
+    f.add_argument("--exact", action="store_true",
+                   help="draw every crop directly instead of from the render table (about 20x "
+                        "slower; the table's pixel error is in haru_sim/robot/face_table.py)")
     f.add_argument("--split", default=None, help="only this split (train, validation, test)")
     f.set_defaults(func=_faces)
     t = sub.add_parser("stats", help="turn-taking statistics beside Switchboard and published figures")
@@ -109,7 +112,8 @@ def _fractions(text: str) -> tuple[float, float, float]:
     return parts  # type: ignore[return-value]
 
 
-def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str | None = None) -> int:
+def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str | None = None,
+                        exact: bool = False) -> int:
     """Render the face streams of every session of a corpus that has none yet; returns how
     many sessions were rendered. Sessions are written one by one, so a killed run resumes."""
     from tqdm import tqdm
@@ -130,7 +134,7 @@ def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str
         print(f"{root}: every session already has face streams")
         return 0
     with tqdm(total=len(todo), desc="face crops", unit="session") as bar:  # two processes
-        render_session_faces([Path(root) / s for s in todo], size=size,
+        render_session_faces([Path(root) / s for s in todo], size=size, exact=exact,
                              progress=lambda: bar.update(1))
     print(f"rendered face streams ({size}x{size}, 25 fps) for {len(todo)} sessions in {root}")
     return len(todo)
@@ -143,7 +147,8 @@ def _check_face_size(size: int, option: str) -> None:
 
 def _faces(args: argparse.Namespace) -> int:
     _check_face_size(args.size, "--size")
-    render_corpus_faces(args.dir, size=args.size, force=args.force, split=args.split)
+    render_corpus_faces(args.dir, size=args.size, force=args.force, split=args.split,
+                        exact=args.exact)
     return 0
 
 

@@ -68,6 +68,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from haru_sim.dialogue.model import Dialogue
+from haru_sim.paths import ASSETS_DIR
 from haru_sim.errors import ConfigError
 from haru_sim.vap.codebook import DEFAULT_FRAME_RATE, ProjectionCodebook, as_binary_va
 from haru_sim.vap.events import EventConfig, Events, extract_events
@@ -76,7 +77,7 @@ from haru_sim.vap.probabilities import SILENCE_BINS
 from haru_sim.vap.zero_shot import EVENT_SCORE, EventScores
 
 #: Where the fitted points ship.
-CALIBRATED_DIR = Path(__file__).resolve().parents[2] / "assets" / "mmvap" / "calibrated"
+CALIBRATED_DIR = ASSETS_DIR / "mmvap" / "calibrated"  # a checkout's or the wheel's package data
 #: The events a target table may name and the fit matches.
 FIT_EVENTS: tuple[str, ...] = ("S/H", "S-pred", "BC-pred")
 _CLIP = 1e-4  # probabilities are clipped to [1e-4, 1 - 1e-4] before logit noise

@@ -68,8 +68,8 @@ import numpy as np
 from scipy.signal import lfilter
 
 from haru_sim.dialogue.model import Dialogue
-from haru_sim.paths import ASSETS_DIR
 from haru_sim.errors import ConfigError
+from haru_sim.paths import ASSETS_DIR
 from haru_sim.vap.codebook import DEFAULT_FRAME_RATE, ProjectionCodebook, as_binary_va
 from haru_sim.vap.events import EventConfig, Events, extract_events
 from haru_sim.vap.metrics import EventResult, evaluate, tune_threshold

@@ -1,6 +1,6 @@
 """Environment benchmark: steps per second of haru_sim/Mediation-v0 next to Reacher-v5.
 
-    .venv/bin/python benchmarks/bench_env.py [--seconds 3] [--live-seconds 10]
+    .venv/bin/python benchmarks/bench_env.py [--seconds 3] [--live-seconds 10] [--skip-live]
 
 Prints, measured in this one run on this machine, without rendering:
 - environment steps per second with precomputed perception (and oracle), for the default motor
@@ -8,7 +8,12 @@ Prints, measured in this one run on this machine, without rendering:
   kinematic motor model), random actions drawn beforehand, resets included (60 s episodes);
 - each of those open loop (the recording replayed as it was) and closed loop (the people
   respond to the robot, the default), and the ratio closed / open (target: at least 0.8);
-- the same for Gymnasium's Reacher-v5 in the same run, and the ratio;
+- the same for Gymnasium's Reacher-v5 in the same run, and the ratio (target for the default
+  mode: at least 0.5);
+- the vectorised env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``,
+  kinematic motors) at N = 1, 8 and 64, open and closed loop, at 100 and 20 Hz motor ticks:
+  environment steps per second summed over the N sub-environments, and the ratio to
+  Reacher-v5's single env (target at N = 64: at least 10);
 - the real-time factor of the live-model mode (seconds of compute per second of dialogue) with
   a default-size, untrained audio+face MMVAPConfig model (timing only), on one torch thread,
   open and closed loop.
@@ -28,6 +33,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+import haru_sim.env  # noqa: F401  (registers the env and its vector entry point)
 from haru_sim.dialogue.corpus import Corpus, write_session
 from haru_sim.dialogue.model import (
     AUDIO_RATE,
@@ -103,6 +109,22 @@ def steps_per_second(env: gym.Env, seconds: float, seed: int = 0) -> tuple[float
     return n / elapsed, n / max(time.process_time() - cpu, 1e-9)
 
 
+def vector_steps_per_second(envs, seconds: float, seed: int = 0) -> tuple[float, float]:
+    """``steps_per_second`` of a vector env: sub-environment steps (N per call), its own
+    next-step autoreset inside."""
+    envs.action_space.seed(seed)
+    actions = [envs.action_space.sample() for _ in range(256)]
+    envs.reset(seed=seed)
+    for a in actions[:20]:  # warm-up
+        envs.step(a)
+    n, start, cpu = 0, time.perf_counter(), time.process_time()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        envs.step(actions[n % len(actions)])
+        n += 1
+    n *= envs.num_envs
+    return n / elapsed, n / max(time.process_time() - cpu, 1e-9)
+
+
 def make_reacher() -> gym.Env:
     """Gymnasium's Reacher-v5. Its module imports ``imageio`` for rendering only; where that
     package is absent (it is not a haru-sim dependency) an empty stand-in lets it load, since
@@ -121,6 +143,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--live-seconds", type=float, default=10.0,
                         help="seconds of dialogue for the live-model real-time factor")
+    parser.add_argument("--skip-live", action="store_true", help="leave out the live model")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -144,20 +167,42 @@ def main() -> None:
                 env = HaruMediationEnv(**common, **kw, response=response)
                 rows.append((f"{name}, {response.replace('_', ' ')}",
                              steps_per_second(env, args.seconds)))
+        vector_rows = []
+        for n_envs in (1, 8, 64):
+            for motor_hz in (100.0, 20.0):
+                for response in ("open_loop", "closed_loop"):
+                    envs = gym.make_vec("haru_sim/Mediation-v0", num_envs=n_envs,
+                                        vectorization_mode="vector_entry_point", **common,
+                                        motor_rate_hz=motor_hz, response=response)
+                    vector_rows.append((n_envs, motor_hz, response,
+                                        vector_steps_per_second(envs, args.seconds)))
+                    envs.close()
         last = steps_per_second(reacher, args.seconds)  # before and after: the load drifts
         reacher_wall, reacher_cpu = 0.5 * (first[0] + last[0]), 0.5 * (first[1] + last[1])
 
         print("## Steps per second (no rendering, resets included, random actions)")
         print("| environment | steps/s (wall) | steps/s (CPU time) | x Reacher-v5 (wall) | "
-              "x real time (wall) | closed / open (CPU time) |")
-        print("|---|---|---|---|---|---|")
+              "x Reacher-v5 (CPU time) | x real time (wall) | closed / open (CPU time) |")
+        print("|---|---|---|---|---|---|---|")
         print(f"| Reacher-v5 (gymnasium, same run) | {reacher_wall:,.0f} | {reacher_cpu:,.0f} "
-              "| 1.00 | | |")
+              "| 1.00 | 1.00 | | |")
         for i, (name, (wall, cpu)) in enumerate(rows):
             ratio = f"{cpu / rows[i - 1][1][1]:.2f}" if i % 2 else ""
             print(f"| Mediation-v0, {name} | {wall:,.0f} | {cpu:,.0f} | "
-                  f"{wall / reacher_wall:.2f} | {wall / 20:,.0f} | {ratio} |")
+                  f"{wall / reacher_wall:.2f} | {cpu / reacher_cpu:.2f} | {wall / 20:,.0f} | "
+                  f"{ratio} |")
 
+        print("\n## Vectorised env (gym.make_vec, vector_entry_point; kinematic motors), "
+              "precomputed perception")
+        print("| N | motor ticks | response | steps/s (wall, all N) | steps/s (CPU time) | "
+              "x Reacher-v5 single env (wall) | x Reacher-v5 (CPU time) |")
+        print("|---|---|---|---|---|---|---|")
+        for n_envs, motor_hz, response, (wall, cpu) in vector_rows:
+            print(f"| {n_envs} | {motor_hz:.0f} Hz | {response.replace('_', ' ')} | {wall:,.0f} | "
+                  f"{cpu:,.0f} | {wall / reacher_wall:.2f} | {cpu / reacher_cpu:.2f} |")
+
+        if args.skip_live:
+            return
         import torch
 
         from haru_sim.vap.model import MMVAP, MMVAPConfig

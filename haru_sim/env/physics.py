@@ -65,6 +65,11 @@ class MediationPhysics:
         self._half_w = self._half_h * 4.0 / 3.0  # the eye camera's 4:3 image (gaze.py)
         self.target = GAZE_TARGETS.index("group")  # the commanded gaze target; -1: joint goals
         self._q = self.joints().copy()
+        # MjData's arrays are fixed buffers: views taken once (a property read costs per step).
+        d = s.data
+        self._site_xpos, self._cam_xpos, self._cam_xmat = d.site_xpos, d.cam_xpos, d.cam_xmat
+        self._sense_sites = np.array([*self._face_sites, s.gaze_origin_site, s.pupil_site])
+        self._eye_camera = s.eye_camera
 
     # -- an episode ------------------------------------------------------------------------------
     def start_episode(self, dialogue: Dialogue, start_s: float, n_steps: int, dt: float) -> Sensed:
@@ -145,25 +150,33 @@ class MediationPhysics:
         """``(who the gaze is on: -1 / 0 = A / 1 = B, (face A in view, face B in view))``.
 
         The same geometry as ``haru_sim.robot.gaze.looked_at`` and ``face_in_eye_view`` for
-        both faces at once (one pass over the site and camera poses; the tests compare them).
+        both faces at once (one read of the site and camera poses, plain float arithmetic:
+        this runs every step and its answers are discrete; the tests compare them).
         """
-        s = self.scene
-        d = s.data
-        faces = d.site_xpos[self._face_sites]  # (2, 3)
-        origin = d.site_xpos[s.gaze_origin_site]
-        ray = d.site_xpos[s.pupil_site] - origin
-        to = faces - origin
-        cos = (to @ ray) / (np.sqrt((to * to).sum(1)) * math.sqrt(ray @ ray))
-        best = int(np.argmax(cos))
+        (ax, ay, az), (bx, by, bz), (ox, oy, oz), (px, py, pz) = \
+            self._site_xpos[self._sense_sites].tolist()
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        ray = math.sqrt(rx * rx + ry * ry + rz * rz)
+        cos = []
+        for fx, fy, fz in ((ax, ay, az), (bx, by, bz)):
+            tx, ty, tz = fx - ox, fy - oy, fz - oz
+            cos.append((tx * rx + ty * ry + tz * rz) / (math.sqrt(tx * tx + ty * ty + tz * tz) * ray))
+        best = 1 if cos[1] > cos[0] else 0
         who = best if cos[best] >= self._cos_tol else -1
-        cam = s.eye_camera
-        local = (faces - d.cam_xpos[cam]) @ d.cam_xmat[cam].reshape(3, 3)
-        depth = -local[:, 2]
-        depth = np.where(depth > 0, depth, np.nan)  # behind the camera: never in view
-        limit = 1.0 - self.view_margin
-        vis = ((np.abs(local[:, 0] / depth) <= limit * self._half_w)
-               & (np.abs(local[:, 1] / depth) <= limit * self._half_h))
-        return who, (bool(vis[0]), bool(vis[1]))
+        cx, cy, cz = self._cam_xpos[self._eye_camera].tolist()
+        m = self._cam_xmat[self._eye_camera].tolist()
+        limit_w = (1.0 - self.view_margin) * self._half_w
+        limit_h = (1.0 - self.view_margin) * self._half_h
+        vis = []
+        for fx, fy, fz in ((ax, ay, az), (bx, by, bz)):
+            dx, dy, dz = fx - cx, fy - cy, fz - cz  # camera frame: (f - c) @ R
+            depth = -(dx * m[2] + dy * m[5] + dz * m[8])
+            if not depth > 0:  # behind the camera: never in view
+                vis.append(False)
+                continue
+            vis.append(abs((dx * m[0] + dy * m[3] + dz * m[6]) / depth) <= limit_w
+                       and abs((dx * m[1] + dy * m[4] + dz * m[7]) / depth) <= limit_h)
+        return who, (vis[0], vis[1])
 
     def looked_at(self) -> int:
         return self.sense()[0]
@@ -247,6 +260,14 @@ class BatchedKinematicRobot:
                     joints.append(("slide", qi, k, sign))
             slot[b] = len(self._plan)
             self._plan.append((slot[parent], _terms(m.body_pos[b]), rot, joints))
+        hinges = [j for _, _, _, joints in self._plan for j in joints if j[0] == "hinge"]
+        self._hinge_joints = np.array([j[1] for j in hinges], np.int64)
+        self._hinge_signs = np.array([j[4] for j in hinges])
+        # The root's children sit at constant poses (the root is fixed).
+        self._root_child = {
+            s_: (self.root_pos + self.root_mat @ _vector(offset),
+                 self.root_mat if brot is None else self.root_mat @ brot)
+            for s_, (parent, offset, brot, _) in enumerate(self._plan) if parent < 0}
         self._eye = slot[s.eye_body]
         self._pupil_body = slot[int(m.site_bodyid[s.pupil_site])]
         if int(m.site_bodyid[s.gaze_origin_site]) != s.eye_body or int(
@@ -272,30 +293,30 @@ class BatchedKinematicRobot:
         """World positions ``(n, 3)`` and rotations ``(n, 3, 3)`` of the chain's bodies up to
         slot ``upto``."""
         m = len(q)
+        cos = np.cos(q[:, self._hinge_joints])  # every hinge's at once
+        sin = np.sin(q[:, self._hinge_joints]) * self._hinge_signs
         pos: list[np.ndarray] = []
         rot: list[np.ndarray] = []
+        h = 0
         for parent, offset, brot, joints in self._plan[:upto + 1]:
             if parent < 0:
-                base = self.root_mat if brot is None else self.root_mat @ brot
-                p = np.repeat((self.root_pos + self.root_mat @ _vector(offset))[None], m, 0)
-                r = np.repeat(base[None], m, 0)
+                p0, r0 = self._root_child[len(pos)]
+                p = np.repeat(p0[None], m, 0)
+                r = np.repeat(r0[None], m, 0)
             else:
                 p = _shifted(pos[parent], rot[parent], offset)
                 r = rot[parent].copy() if brot is None else _times(rot[parent], brot)
             for joint in joints:
-                angle = q[:, joint[1]]
                 if joint[0] == "hinge":
-                    _, _, i, j, sign = joint
-                    cos = np.cos(angle)[:, None]
-                    sin = np.sin(angle)[:, None]
-                    if sign < 0:
-                        sin = -sin
-                    ci, cj = r[:, :, i].copy(), r[:, :, j].copy()
-                    r[:, :, i] = cos * ci + sin * cj
-                    r[:, :, j] = cos * cj - sin * ci
+                    i, j = joint[2], joint[3]
+                    c, s = cos[:, h:h + 1], sin[:, h:h + 1]
+                    h += 1
+                    ci, cj = r[:, :, i].copy(), r[:, :, j]
+                    r[:, :, i] = c * ci + s * cj
+                    r[:, :, j] = c * cj - s * ci
                 else:
-                    _, _, k, sign = joint
-                    p = p + r[:, :, k] * (angle if sign > 0 else -angle)[:, None]
+                    angle = q[:, joint[1]]
+                    p = p + r[:, :, joint[2]] * (angle if joint[3] > 0 else -angle)[:, None]
             pos.append(p)
             rot.append(r)
         return pos, rot
@@ -379,7 +400,8 @@ class BatchedKinematicRobot:
         o = self.origin
         lp, lo = target - self.root_pos, o - self.root_pos
         if not self._root_identity:  # v @ R = R^T v: the root frame's coordinates
-            lp, lo = lp @ self.root_mat, lo @ self.root_mat
+            lp = np.einsum("ni,ij->nj", lp, self.root_mat)
+            lo = np.einsum("ni,ij->nj", lo, self.root_mat)
         yaw = np.arctan2(lp[:, 1], lp[:, 0])
         pitch = np.arctan2(lp[:, 2] - lo[:, 2], np.hypot(lp[:, 0] - lo[:, 0],
                                                          lp[:, 1] - lo[:, 1]))
@@ -402,7 +424,7 @@ class BatchedKinematicRobot:
             goal[:, 3] = min(max(math.radians(cfg.roll_deg), lows[3]), highs[3])
             goal[:, 4] = min(max(cfg.stroke, lows[4]), highs[4])
         if cfg.use_pupils:
-            local = ((target - o)[:, None, :] @ self.eye_rot)[:, 0]  # E^T w
+            local = np.einsum("ni,nij->nj", target - o, self.eye_rot)  # E^T w
             ex = local[:, 0]
             ahead = ex > 1e-6
             if aim is not None:
@@ -418,11 +440,11 @@ class BatchedKinematicRobot:
         faces, origin = self.faces, self.origin
         ray = self.pupil - origin
         to = faces - origin[:, None]
-        cos = (to @ ray[:, :, None])[..., 0] / (np.sqrt((to * to).sum(2))
-                                                * np.sqrt((ray * ray).sum(1))[:, None])
+        cos = (to * ray[:, None]).sum(2) / (np.sqrt((to * to).sum(2))
+                                            * np.sqrt((ray * ray).sum(1))[:, None])
         best = (cos[:, 1] > cos[:, 0]).astype(np.int64)  # argmax of two: the first on a tie
         who = np.where(np.where(best == 1, cos[:, 1], cos[:, 0]) >= self._cos_tol, best, -1)
-        local = (faces - self.cam_pos[:, None]) @ self.cam_rot
+        local = np.einsum("nfi,nij->nfj", faces - self.cam_pos[:, None], self.cam_rot)
         depth = -local[..., 2]
         depth = np.where(depth > 0, depth, np.nan)  # behind the camera: never in view
         limit = 1.0 - self.view_margin
@@ -460,5 +482,7 @@ def _shifted(pos: np.ndarray, rot: np.ndarray, terms: tuple[tuple[int, float], .
 
 
 def _times(rot: np.ndarray, mat: np.ndarray) -> np.ndarray:
-    """``rot @ mat`` for ``(n, 3, 3)`` rotations and a constant ``(3, 3)`` (one 2-D product)."""
-    return (rot.reshape(-1, 3) @ mat).reshape(rot.shape)
+    """``rot @ mat`` for ``(n, 3, 3)`` rotations and a constant ``(3, 3)``. Small products
+    are written out (einsum): a BLAS call per step costs more than the arithmetic, and its
+    threads contend on a shared machine."""
+    return np.einsum("nij,jk->nik", rot, mat)

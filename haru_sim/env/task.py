@@ -224,9 +224,10 @@ class MediationTask:
             self._stats = np.zeros((p.n_frames(episode), _N_STATS), np.float32)
             self._tracker = InteractionTracker(icfg)
             self._tracked = 0
-            # Closed loop, offline rows: each row's perceived activity as two ints, once.
+            # Closed loop, offline rows: each row's perceived activity as ints, once (two flat
+            # lists: a list per row would wake the garbage collector, which then walks the heap).
             self._active = (None if p.offline is False else
-                            (p.rows[:, :2] >= 0.5).astype(np.int64).tolist())
+                            tuple((p.rows[:, k] >= 0.5).astype(np.int64).tolist() for k in (0, 1)))
         self._last_row = (-1, 0)  # (episode frame, row) last mapped
         self.step_index = 0
         self.interventions: list[Intervention] = []
@@ -372,10 +373,10 @@ class MediationTask:
                 for j in range(self._tracked, stop):
                     stats[j] = update(rows[j, :2])
             elif self._tracked < stop:  # only the last frame's row is ever observed
-                add, active = self._tracker.add, self._active
+                add, (active_a, active_b) = self._tracker.add, self._active
                 mapped = self._rows(self._tracked, stop)
                 for i in mapped:
-                    add(*active[i])
+                    add(active_a[i], active_b[i])
                 stats[stop - 1] = self._tracker.row()
                 self._last_row = (stop - 1, mapped[-1])
             self._tracked = max(self._tracked, stop)

@@ -85,21 +85,33 @@ from haru_sim.mediation.contract import (
     REWARD_TERMS,
     ROBOT_BLOCK,
     SINCE_CLIP_S,
+    SPEAKERS,
     STEP_INFO_KEYS,
     flat_slice,
 )
 from haru_sim.robot.config import JOINTS
 
 _GROUP = GAZE_TARGETS.index("group")
+_NEVER = np.iinfo(np.int64).max  # a step count never reached
 _N_STATS = len(NEUTRAL_STATS)
 _SINCE = INTERACTION_BLOCK.index("seconds_since_last_intervention")
 _ROBOT_SPEAKING = INTERACTION_BLOCK.index("robot_speaking")
-_FACE_VISIBLE = [QUALITY_BLOCK.index(f"face_visible_{s}") for s in "AB"]
-_SNR = [QUALITY_BLOCK.index(f"audio_snr_{s}_db_60") for s in "AB"]
 _LATENCY = QUALITY_BLOCK.index("perception_latency_s")
-_GAZE_ON = [ROBOT_BLOCK.index(f"gaze_on_{s}") for s in "AB"]
-_TARGET_COLUMNS = [ROBOT_BLOCK.index(f"gaze_target_{t}") for t in GAZE_TARGETS]
-_JOINT_COLUMNS = [ROBOT_BLOCK.index(c) for c in OBSERVED_JOINTS]
+
+
+def _columns(block, names: list[str]) -> slice | list[int]:
+    """Where ``names`` lie in ``block``: a slice when adjacent and in order."""
+    idx = [block.index(c) for c in names]
+    return slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[-1] + 1)) else idx
+
+
+_FACE_COLUMNS = _columns(QUALITY_BLOCK, [f"face_visible_{s}" for s in SPEAKERS])
+_SNR_COLUMNS = _columns(QUALITY_BLOCK, [f"audio_snr_{s}_db_60" for s in SPEAKERS])
+_GAZE_COLUMNS = _columns(ROBOT_BLOCK, [f"gaze_on_{s}" for s in SPEAKERS])
+_JOINT_COLUMNS = _columns(ROBOT_BLOCK, list(OBSERVED_JOINTS))
+_TARGET_SLICE = _columns(ROBOT_BLOCK, [f"gaze_target_{t}" for t in GAZE_TARGETS])
+_PEOPLE = np.arange(len(SPEAKERS))
+_TARGETS = np.arange(len(GAZE_TARGETS))
 
 
 def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
@@ -182,9 +194,10 @@ class MediationVectorEnv(VectorEnv):
         self._speaking_until = np.full(n, -np.inf)
         self._target = np.full(n, _GROUP, np.int64)
         self._pending = np.zeros(n, bool)
-        self._settle_at = np.full(n, np.iinfo(np.int64).max)  # step count to settle at
+        self._settle_at = np.full(n, _NEVER)  # step count to settle at
         self._ended = np.zeros(n, bool)  # ended at the last step (next-step autoreset)
         self._dialogue_ids = np.empty(n, object)
+        self._envs = np.arange(n)
         self._closed = cfg.closed_loop
         # Open loop and without the shift term (which remembers the episode's claimed floor
         # transfers), the steps without interventions run on the vectorised path.
@@ -243,7 +256,7 @@ class MediationVectorEnv(VectorEnv):
         self._speaking_until[i] = -np.inf
         self._target[i] = _GROUP
         self._pending[i] = False
-        self._settle_at[i] = np.iinfo(np.int64).max
+        self._settle_at[i] = _NEVER
         self._dialogue_ids[i] = d.id
         self._put("_face_drop", i, p._face_drop)
         snr = 0.0 if not p._has_audio else min(max(
@@ -280,26 +293,23 @@ class MediationVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terms = {t: np.zeros(n) for t in REWARD_TERMS}
         ignored = np.zeros(n, bool)
-        # The sub-environments stepped by their own task this step (module docstring).
-        if self._vector_path:
-            # A request while the robot speaks is only ignored; a pending intervention needs
-            # its task once its verdict can be known (MediationTask._settle's rule).
-            speaking = k * dt < self._speaking_until - 1e-9
-            ignored = live & (iv > 0) & speaking
-            slow = live & (((iv > 0) & ~speaking) | (k + 1 >= self._settle_at)
-                           | ((k + 1 >= self._steps) & self._pending))
-        else:
-            slow = live.copy()
+        # The sub-environments stepped by their own task this step (module docstring); on the
+        # vectorised path only an intervention's start and its verdict go through the task.
+        slow = np.zeros(n, bool) if self._vector_path else live.copy()
         pose = np.minimum(k, self._n_poses - 1)
+        if self._vector_path:
+            speaking = k * dt < self._speaking_until - 1e-9
+            ignored = live & (iv > 0) & speaking  # a request while the robot speaks
+            for i in np.flatnonzero(live & (iv > 0) & ~speaking):
+                self._start_intervention(int(i), int(k[i]), int(iv[i]), terms)
         for i in np.flatnonzero(slow):
             task = self.tasks[i]
-            task.step_index = int(k[i])  # the fast path does not count the task's steps
             ignored[i] = task.begin_step(int(gaze[i]), int(iv[i]))
             if task.conversation is not None:
                 step, _held = task.people_step()  # faces: the held mouth does not move them
                 pose[i] = min(max(step, 0), self._n_poses[i] - 1)
         self._target = gaze.copy()  # the commanded target (-1 in joint mode)
-        faces = self._faces[np.arange(n), pose]
+        faces = self._faces[self._envs, pose]
         looked, in_view, travel, joints = self.robots.step(gaze, goals, faces, dt)
         before = self._travel.copy()
         self._travel[live] += travel[live]
@@ -311,7 +321,6 @@ class MediationVectorEnv(VectorEnv):
         slow_obs: dict[int, tuple[np.ndarray, ...]] = {}
         for i in np.flatnonzero(slow):
             task = self.tasks[i]
-            task._gaze[:k[i]] = self._gaze[i, :k[i]]  # the steps taken on the fast path
             task._head_travel = before[i]
             out = task.end_step(Sensed(int(looked[i]), (bool(in_view[i, 0]),
                                                         bool(in_view[i, 1])),
@@ -319,27 +328,29 @@ class MediationVectorEnv(VectorEnv):
             rewards[i] = out.reward
             for t in REWARD_TERMS:
                 terms[t][i] = out.terms[t]
-            self._pending[i] = bool(task._pending)
-            self._settle_at[i] = self._next_settle(task)
-            self._speaking_until[i] = task._speaking_until
-            if task.interventions:
-                self._last_iv[i] = task.interventions[-1].start
             slow_obs[i] = task.observation_blocks()
+            self._speaking_until[i] = task._speaking_until
             if out.truncated:
                 finals[int(i)] = {k: v for k, v in out.info.items() if k not in STEP_INFO_KEYS}
-        fast = live & ~slow
-        if fast.any():
-            self._fast_rewards(fast, k, looked, travel, rewards, terms)
+        if self._vector_path:
+            self._fast_rewards(live, k, looked, travel, terms)
+            for i in np.flatnonzero(live & ((k1 >= self._settle_at)
+                                            | (truncated & self._pending))):
+                self._settle(int(i), int(k1[i]), terms)
+            rewards = np.zeros(n)  # the single env sums its terms in REWARD_TERMS order
+            for t in REWARD_TERMS:
+                rewards = rewards + terms[t]
         t_now = k1 * dt
-        self._fast_obs(live, t_now, looked, in_view, joints)
+        self._fast_obs(t_now, looked, in_view, joints)
         for i, blocks in slow_obs.items():
             self._write_obs(i, blocks)
-        for i in np.flatnonzero(fast & truncated):
-            task = self.tasks[i]
-            task._gaze[:] = self._gaze[i, :self._steps[i]]
-            task._head_travel = float(self._travel[i])
-            task.step_index = int(self._steps[i])
-            finals[int(i)] = task.final_info()
+        if self._vector_path:
+            for i in np.flatnonzero(truncated):
+                task = self.tasks[i]
+                task._gaze[:] = self._gaze[i, :self._steps[i]]
+                task._head_travel = float(self._travel[i])
+                task.step_index = int(self._steps[i])
+                finals[int(i)] = task.final_info()
         infos = self._step_infos(live, slow, terms, t_now, looked, ignored)
         terminated = np.zeros(n, bool)
         obs = self._copy_obs()
@@ -366,7 +377,7 @@ class MediationVectorEnv(VectorEnv):
         the first one's ``intervention_s`` has passed (``MediationTask._settle``), or the next
         step once that has come and its verdict was still unknown."""
         if not task._pending:
-            return np.iinfo(np.int64).max
+            return _NEVER
         span = task.truth.intervention_frames
         due = min(int(round(iv.start / self.dt)) + span for iv in task._pending)
         return max(due, task.step_index + 1)
@@ -386,20 +397,40 @@ class MediationVectorEnv(VectorEnv):
         iv = np.where(a[:, m] <= 0, 0, np.where(a[:, m + 1] < 0, 1, 2))
         return np.full(n, -1, np.int64), goals, iv
 
-    def _fast_rewards(self, fast, k, looked, travel, rewards, terms) -> None:
-        """The gaze and head-motion terms of the sub-environments on the vectorised path
-        (nothing to judge there; open loop the expected gaze of frame ``k``), priced by the
-        same functions as the single env's (:mod:`haru_sim.env.reward`)."""
-        rows = np.flatnonzero(fast)
-        on = looked[rows]
-        terms["gaze"][rows] = gaze_reward(on, self._expected[rows, k[rows]],
+    def _fast_rewards(self, live, k, looked, travel, terms) -> None:
+        """The gaze and head-motion terms of the vectorised path (open loop the expected gaze
+        of frame ``k``), priced by the single env's functions (:mod:`haru_sim.env.reward`)."""
+        rows = np.flatnonzero(live)
+        terms["gaze"][rows] = gaze_reward(looked[rows], self._expected[rows, k[rows]],
                                           self._baseline[rows], self._weights, self.dt)
         terms["head_motion"][rows] = head_motion_reward(travel[rows], self._weights)
-        # The single env sums its terms in REWARD_TERMS order (the others are 0.0 here).
-        total = np.zeros(len(rows))
-        for t in REWARD_TERMS:
-            total = total + terms[t][rows]
-        rewards[rows] = total
+
+    def _start_intervention(self, i: int, k: int, intervention: int,
+                            terms: dict[str, np.ndarray]) -> None:
+        """Sub-environment ``i`` starts an intervention at step ``k`` (the robot is silent):
+        its task logs and judges it (``MediationTask._intervene``)."""
+        task = self.tasks[i]
+        task.step_index = k
+        own = dict.fromkeys(REWARD_TERMS, 0.0)
+        task._intervene(intervention, own)
+        for t in ("appropriate", "inappropriate"):
+            terms[t][i] += own[t]
+        self._speaking_until[i] = task._speaking_until
+        self._last_iv[i] = task.interventions[-1].start
+        self._pending[i] = bool(task._pending)
+        self._settle_at[i] = self._next_settle(task)
+
+    def _settle(self, i: int, steps_done: int, terms: dict[str, np.ndarray]) -> None:
+        """The verdicts of sub-environment ``i``'s pending interventions that are due after
+        ``steps_done`` steps (``MediationTask._settle``)."""
+        task = self.tasks[i]
+        task.step_index = steps_done
+        own = dict.fromkeys(REWARD_TERMS, 0.0)
+        task._settle(own)
+        for t in ("appropriate", "inappropriate"):
+            terms[t][i] += own[t]
+        self._pending[i] = bool(task._pending)
+        self._settle_at[i] = self._next_settle(task)
 
     # -- observation -----------------------------------------------------------------------------
     def _empty_obs(self):
@@ -418,42 +449,32 @@ class MediationVectorEnv(VectorEnv):
         for name, values in zip(OBS_BLOCKS, blocks, strict=True):
             self._block(name)[i] = values
 
-    def _fast_obs(self, live, t, looked, in_view, joints) -> None:
+    def _fast_obs(self, t, looked, in_view, joints) -> None:
         """Every sub-environment's observation with array operations (open loop, as
         ``MediationTask.observation_blocks``; closed loop only the blocks that do not read the
-        perception, overwritten by the task's for the envs it stepped)."""
-        rows = np.flatnonzero(live)
-        if len(rows) == 0:
-            return
-        tr = t[rows]
-        k1 = self._k[rows]
-        done = self._frames_done[rows, k1]
-        vap, inter = self._block("vap"), self._block("interaction")
+        perception, overwritten by the task's for the envs it stepped; an env reset in this
+        step is overwritten by its reset observation)."""
+        envs = self._envs
+        k1 = np.minimum(self._k, self._frames_done.shape[1] - 1)
         if self._vector_path:
-            vap[rows] = self._vap[rows, done]
-            stats_idx = np.minimum(done, self._stats.shape[1] - 1)
-            inter[rows, :_N_STATS] = self._stats[rows, stats_idx]
-        last = self._last_iv[rows]
-        inter[rows, _SINCE] = np.where(np.isnan(last), SINCE_CLIP_S,
-                                       np.minimum(tr - np.nan_to_num(last), SINCE_CLIP_S))
-        inter[rows, _ROBOT_SPEAKING] = tr < self._speaking_until[rows] - 1e-9
+            done = self._frames_done[envs, k1]
+            self._block("vap")[:] = self._vap[envs, done]
+            stats = self._stats[envs, np.minimum(done, self._stats.shape[1] - 1)]
+            self._block("interaction")[:, :_N_STATS] = stats
+        inter = self._block("interaction")
+        # No intervention yet (NaN): fmin gives the clip, as the single env's 60 s.
+        inter[:, _SINCE] = np.fmin(t - self._last_iv, SINCE_CLIP_S)
+        inter[:, _ROBOT_SPEAKING] = t < self._speaking_until - 1e-9
         quality = self._block("quality")
-        drop_k = np.clip(np.floor(tr * FACE_FPS + 1e-9).astype(np.int64) - 1, 0, None)
-        drop_k = np.minimum(drop_k, self._face_drop.shape[1] - 1)
-        dropped = self._face_drop[rows, drop_k]
-        for s in (0, 1):
-            quality[rows, _FACE_VISIBLE[s]] = in_view[rows, s] & ~dropped[:, s]
-            quality[rows, _SNR[s]] = self._snr[rows]
-        quality[rows, _LATENCY] = self._latency[rows]
+        drop_k = np.floor(t * FACE_FPS + 1e-9).astype(np.int64) - 1
+        drop_k = np.minimum(np.maximum(drop_k, 0), self._face_drop.shape[1] - 1)
+        quality[:, _FACE_COLUMNS] = in_view & ~self._face_drop[envs, drop_k]
+        quality[:, _SNR_COLUMNS] = self._snr[:, None]
+        quality[:, _LATENCY] = self._latency
         robot = self._block("robot")
-        robot[rows] = 0.0
-        on = looked[rows]
-        for s in (0, 1):
-            robot[rows, _GAZE_ON[s]] = on == s
-        robot[np.ix_(rows, _JOINT_COLUMNS)] = joints[rows]
-        target = self._target[rows]
-        for j, col in enumerate(_TARGET_COLUMNS):
-            robot[rows, col] = target == j
+        robot[:, _GAZE_COLUMNS] = looked[:, None] == _PEOPLE
+        robot[:, _JOINT_COLUMNS] = joints
+        robot[:, _TARGET_SLICE] = self._target[:, None] == _TARGETS
 
     def _copy_obs(self):
         if isinstance(self._obs, dict):

@@ -24,8 +24,8 @@ EPISODE_S = 6.0  # 120 steps: 400 steps cover three episodes and an autoreset in
 
 
 def _kw(corpus, annotations, **over):
-    return dict(corpus=str(corpus.root), annotations=str(annotations), episode_seconds=EPISODE_S,
-                physics="kinematic", **over)
+    return {"corpus": str(corpus.root), "annotations": str(annotations),
+            "episode_seconds": EPISODE_S, "physics": "kinematic", **over}
 
 
 def _actions(mode: str, rng: np.random.Generator, gaze: np.ndarray) -> np.ndarray:
@@ -237,3 +237,40 @@ def test_kinematic_motors_match_the_servos(tiny_corpus, tiny_annotations, motor_
     assert np.mean(same) >= 0.97
     assert np.median(diffs) < 0.01  # at rest and on slow pursuits they agree
     assert diffs.max() < 0.5  # a saccade: the servo a few ms behind the ramp
+
+
+def test_sb3_adapter_trains_ppo(tiny_corpus, tiny_annotations):
+    """haru_sim.training.vec_env: SB3's VecEnv conventions (reset within the ending step, the
+    last observation in ``terminal_observation``, ``TimeLimit.truncated``) and PPO trains."""
+    from stable_baselines3 import PPO
+
+    from haru_sim.training.vec_env import SB3VecEnv, make_sb3_vec_env
+
+    kw = _kw(tiny_corpus, tiny_annotations, episode_seconds=2.0)
+    venv = make_sb3_vec_env(N, seed=7, **kw)
+    reference = MediationVectorEnv(N, **kw)  # next step: the ending step's obs is the last one
+    obs = venv.reset()
+    ref_obs, _ = reference.reset(seed=7)
+    np.testing.assert_array_equal(obs, ref_obs)
+    steps = int(round(2.0 / reference.dt))
+    for k in range(steps):
+        action = np.tile([k % 3, 0], (N, 1))
+        obs, rewards, dones, infos = venv.step(action)
+        ref_obs, ref_rewards, _, ref_trunc, ref_infos = reference.step(action)
+        np.testing.assert_allclose(rewards, ref_rewards, rtol=0, atol=1e-6)
+    assert dones.all() and ref_trunc.all()
+    for i, info in enumerate(infos):
+        np.testing.assert_array_equal(info["terminal_observation"], ref_obs[i])
+        assert info["TimeLimit.truncated"] is True
+        assert info["episode"]["l"] == steps  # VecMonitor
+        assert info["episode_scores"]["gaze_correctness"] == \
+            ref_infos["episode_scores"]["gaze_correctness"][i]
+    ref_obs, *_ = reference.step(np.zeros((N, 2), int))  # the reset the adapter did at once
+    np.testing.assert_array_equal(obs, ref_obs)
+    with pytest.raises(ConfigError, match="SAME_STEP"):
+        SB3VecEnv(MediationVectorEnv(N, **kw))
+
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=24, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=2 * 16 * N)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (N, 2)

@@ -1,12 +1,12 @@
-# Written by `haru-sim tune` from agent 'mmvap': the best of 81 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents agents/mmvap_tuned.yaml`.
+# Written by `haru-sim tune` from agent 'mmvap': the best of 12 grid trials on the validation split
+# (never the test split). Evaluate it with `haru-sim evaluate --agents /work/main/out/e/tuned/mmvap_tuned.yaml`.
 description: mmvap tuned by haru-sim tune on validation (gaze_correctness + mediation_recall
   - inappropriate_rate)
 policy: mmvap
 params:
   va_threshold: 0.5
   hangover_s: 0.1
-  shift_threshold: 0.8
+  shift_threshold: 0.7
   shift_confirm_s: 0.1
   shift_release: 0.5
   overlap_threshold: 0.6
@@ -15,6 +15,7 @@ params:
   bc_max_s: 1.0
   quiet_max_p_now: 0.6
   quiet_max_p_future: 0.9
+  quiet_min_p_silence: 0.5
   silence_s: 0.8
   dominance_share: 0.7
   dominance_silence_s: 0.6
@@ -37,62 +38,64 @@ params:
 env: {}
 provenance:
   tool: haru-sim tune
-  command: haru-sim tune --agent mmvap --preset default --split validation --seeds
-    0,1,2 --objective 'gaze_correctness + mediation_recall - inappropriate_rate' --out
-    out/tune/mmvap --write agents/mmvap_tuned.yaml --no-progress
-  date: '2026-12-16T16:06:37+00:00'
+  command: haru-sim tune --agent mmvap --split validation --seeds 0 --objective 'gaze_correctness
+    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_eval
+    --set annotations=corpora/synth_eval/annotations --workers 2 --no-progress --space
+    quiet_min_p_silence=0.3,0.5,0.7 --space silence_s=0.8,1.2 --space hangover_s=0.1,0.2
+    --out /work/main/out/e/tune_mmvap --write /work/main/out/e/tuned/mmvap_tuned.yaml
+  date: '2026-12-16T17:50:27+00:00'
   base_agent: mmvap
   base_preset: mmvap
   env_preset: default
-  corpus: builtin:synth_small
+  corpus: corpora/synth_eval
   split: validation
   dialogues:
-  - synth-0-0000
+  - synth-1-0001
+  - synth-1-0004
+  - synth-1-0005
+  - synth-1-0007
+  - synth-1-0009
+  - synth-1-0010
+  - synth-1-0013
   seeds:
   - 0
-  - 1
-  - 2
-  env_overrides: {}
+  env_overrides:
+    annotations: corpora/synth_eval/annotations
   objective: gaze_correctness + mediation_recall - inappropriate_rate
   direction: maximize
   constraints: []
   search: grid
   search_space:
-    hangover_s:
-    - 0.1
-    - 0.2
+    quiet_min_p_silence:
     - 0.3
-    shift_threshold:
-    - 0.6
+    - 0.5
     - 0.7
-    - 0.8
     silence_s:
     - 0.8
     - 1.2
-    - 1.6
-    quiet_max_p_now:
-    - 0.6
-    - 0.7
-    - 0.8
-  trials: 81
-  feasible_trials: 81
-  best_value: 1.2130555555555556
+    hangover_s:
+    - 0.1
+    - 0.2
+  trials: 12
+  feasible_trials: 12
+  best_value: 1.3128113254017715
   best_params:
-    hangover_s: 0.1
-    shift_threshold: 0.8
+    quiet_min_p_silence: 0.5
     silence_s: 0.8
-    quiet_max_p_now: 0.6
+    hangover_s: 0.1
   best_metrics:
-    gaze_correctness: 0.8797222222222222
-    mediation_recall: 0.3333333333333333
-    inappropriate_rate: 0.0
-    interventions: 4.333333333333333
-    opportunities: 4.0
+    gaze_correctness: 0.8432461080104671
+    mediation_recall: 0.6
+    inappropriate_rate: 0.13043478260869565
+    interventions: 2.1904761904761902
+    opportunities: 0.7142857142857143
   best_counts:
     mediation_recall:
-    - 4.0
-    - 12.0
+    - 9.0
+    - 15.0
     inappropriate_rate:
-    - 0.0
-    - 13.0
-  episodes_per_trial: 3
+    - 6.0
+    - 46.0
+  windows: disjoint
+  max_windows: null
+  episodes_per_trial: 21

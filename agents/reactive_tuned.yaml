@@ -1,32 +1,38 @@
 # Written by `haru-sim tune` from agent 'reactive': the best of 16 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents agents/reactive_tuned.yaml`.
+# (never the test split). Evaluate it with `haru-sim evaluate --agents /work/main/out/e/tuned/reactive_tuned.yaml`.
 description: reactive tuned by haru-sim tune on validation (gaze_correctness + mediation_recall
   - inappropriate_rate)
 policy: reactive
 params:
   hangover_s: 0.05
-  silence_threshold_s: 1.5
+  silence_threshold_s: 1.0
   min_seconds_between_interventions: 5.0
   va_threshold: 0.5
 env: {}
 provenance:
   tool: haru-sim tune
-  command: haru-sim tune --agent reactive --preset default --split validation --seeds
-    0,1,2 --objective 'gaze_correctness + mediation_recall - inappropriate_rate' --out
-    out/tune/reactive --write agents/reactive_tuned.yaml --no-progress
-  date: '2026-12-16T16:03:44+00:00'
+  command: haru-sim tune --agent reactive --split validation --seeds 0 --objective
+    'gaze_correctness + mediation_recall - inappropriate_rate' --preset default --corpus
+    corpora/synth_eval --set annotations=corpora/synth_eval/annotations --workers
+    2 --no-progress --out /work/main/out/e/tune_reactive --write /work/main/out/e/tuned/reactive_tuned.yaml
+  date: '2026-12-16T17:38:30+00:00'
   base_agent: reactive
   base_preset: reactive
   env_preset: default
-  corpus: builtin:synth_small
+  corpus: corpora/synth_eval
   split: validation
   dialogues:
-  - synth-0-0000
+  - synth-1-0001
+  - synth-1-0004
+  - synth-1-0005
+  - synth-1-0007
+  - synth-1-0009
+  - synth-1-0010
+  - synth-1-0013
   seeds:
   - 0
-  - 1
-  - 2
-  env_overrides: {}
+  env_overrides:
+    annotations: corpora/synth_eval/annotations
   objective: gaze_correctness + mediation_recall - inappropriate_rate
   direction: maximize
   constraints: []
@@ -44,21 +50,23 @@ provenance:
     - 2.5
   trials: 16
   feasible_trials: 16
-  best_value: 0.8144444444444443
+  best_value: 1.2135510646307868
   best_params:
     hangover_s: 0.05
-    silence_threshold_s: 1.5
+    silence_threshold_s: 1.0
   best_metrics:
-    gaze_correctness: 0.8144444444444444
-    mediation_recall: 0.25
-    inappropriate_rate: 0.25
-    interventions: 4.0
-    opportunities: 4.0
+    gaze_correctness: 0.786786048824675
+    mediation_recall: 0.7692307692307693
+    inappropriate_rate: 0.3424657534246575
+    interventions: 3.476190476190476
+    opportunities: 0.619047619047619
   best_counts:
     mediation_recall:
-    - 3.0
-    - 12.0
+    - 10.0
+    - 13.0
     inappropriate_rate:
-    - 3.0
-    - 12.0
-  episodes_per_trial: 3
+    - 25.0
+    - 73.0
+  windows: disjoint
+  max_windows: null
+  episodes_per_trial: 21

@@ -27,8 +27,9 @@ from haru_sim.paths import MMVAP_AUDIO_FACE, REPO_ROOT, in_checkout
 
 DEFAULT_MODEL = MMVAP_AUDIO_FACE
 #: The agents the table compares (names in agents/ or paths to YAML specs); the differences
-#: are paired against ``--baseline`` (evaluate's default: reactive).
-DEFAULT_AGENTS = "reactive,mmvap,oracle"
+#: are paired against ``--baseline`` (evaluate's default: reactive_tuned, when evaluated).
+DEFAULT_AGENTS = ("reactive_tuned,last_speaker_tuned,mmvap_tuned,mmvap_blank_tuned,oracle,"
+                  "ceiling")
 
 
 def _work_root() -> Path:

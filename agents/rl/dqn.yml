@@ -5,7 +5,7 @@ haru_sim/Mediation-v0:
   n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
-  frame_stack: 4
+  frame_stack: 1              # the validation search (docs in agents/rl/README.md): 1 beat 4 at lr 1e-4
   action_repeat: 4
   env_kwargs:
     action_mode: discrete

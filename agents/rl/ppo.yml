@@ -8,7 +8,7 @@ haru_sim/Mediation-v0:
   n_timesteps: 300000
   policy: MlpPolicy
   policy_kwargs: {net_arch: [64, 64]}
-  frame_stack: 4              # the last 4 decisions' observations (0.8 s): onsets and trends
+  frame_stack: 4              # the last 4 decisions' observations (0.8 s); the search: 4 beat 1
   action_repeat: 4            # a decision every 4 control steps (0.2 s): coherent exploration
   intervention_prior: 0.98    # start with P(no intervention) = 0.98 (haru_sim/training/priors.py)
   env_kwargs:
@@ -24,7 +24,7 @@ haru_sim/Mediation-v0:
     reward_appropriate: 2.0
     reward_inappropriate: -1.0
     reward_head_motion: -0.01
-  n_steps: 1024
+  n_steps: 256                # the validation search (agents/rl/README.md): 256 beat 1024 (more updates)
   batch_size: 256
   n_epochs: 10
   learning_rate: 3.0e-4

@@ -364,8 +364,25 @@ class MediationTask:
         self._gaze[k] = gaze
         self._head_travel += sensed.head_travel
         self.step_index = k + 1
+        self.perceive(sensed.faces_in_view)
+        self.reward.step(terms, self.reward_frame(k), gaze, sensed.head_travel)
+        if self._pending:
+            self._settle(terms)
+        truncated = self.step_index >= self.n
+        info: dict[str, Any] = {"reward_terms": terms, "time": self.step_index * self.dt,
+                                "looked_at": gaze, "robot_speaking": self.robot_speaking(),
+                                "intervention_ignored": self._ignored,
+                                "dialogue_id": self.episode.dialogue.id,
+                                "recording_time": self.recording_time}
+        if truncated:
+            info.update(self.final_info())
+        return StepOutcome(terms, truncated, info)
+
+    def perceive(self, faces_in_view: tuple[bool, bool]) -> None:
+        """The perception frames completed by the step just counted (``step_index``), and the
+        interaction statistics over them."""
         done = self._frames_done[self.step_index]
-        self.perception.advance(int(done), sensed.faces_in_view)
+        self.perception.advance(int(done), faces_in_view)
         if self._tracker is not None:  # raw rows here; clipped when observed
             rows, stats, update = self.perception.rows, self._stats, self._tracker.update
             stop = min(done, len(stats))
@@ -380,21 +397,13 @@ class MediationTask:
                 stats[stop - 1] = self._tracker.row()
                 self._last_row = (stop - 1, mapped[-1])
             self._tracked = max(self._tracked, stop)
-        # Closed loop: the recording's expected gaze at the step's mapped recording frame.
-        f = k if self.conversation is None else min(
-            self.truth.frame(self._step_r - self.episode.start_s), self.truth.n - 1)
-        self.reward.step(terms, f, gaze, sensed.head_travel)
-        if self._pending:
-            self._settle(terms)
-        truncated = self.step_index >= self.n
-        info: dict[str, Any] = {"reward_terms": terms, "time": self.step_index * self.dt,
-                                "looked_at": gaze, "robot_speaking": self.robot_speaking(),
-                                "intervention_ignored": self._ignored,
-                                "dialogue_id": self.episode.dialogue.id,
-                                "recording_time": self.recording_time}
-        if truncated:
-            info.update(self.final_info())
-        return StepOutcome(terms, truncated, info)
+
+    def reward_frame(self, k: int) -> int:
+        """The ground-truth frame step ``k``'s gaze reward reads: open loop ``k``, closed loop
+        the recording's frame at the recording time the step started at."""
+        if self.conversation is None:
+            return k
+        return min(self.truth.frame(self._step_r - self.episode.start_s), self.truth.n - 1)
 
     def final_info(self) -> dict[str, Any]:
         """What the last step's ``info`` adds: ``timeline``, ``episode_scores`` and the clock
@@ -446,11 +455,7 @@ class MediationTask:
         """The observation blocks in contract ``OBS_BLOCKS`` order (float32; the "vap" one may
         be the perception's own row: copy before writing to it)."""
         t = self.step_index * self.dt
-        done = int(self._frames_done[self.step_index])
-        vap = self.perception.observe(done if done <= 0 else self._row(done - 1) + 1)
-        stats = self._stats[min(done, len(self._stats)) - 1] if done > 0 else NEUTRAL_STATS
-        if self._tracker is not None and done > 0:
-            stats = clip_stats(stats)
+        vap, stats = self.perceived()
         interaction = np.empty(_N_INTERACTION, np.float32)
         interaction[:_N_STATS] = stats
         interaction[_SINCE] = (SINCE_CLIP_S if not self.interventions
@@ -465,6 +470,16 @@ class MediationTask:
         if self._target >= 0:
             robot[_TARGET_COLUMNS[self._target]] = 1.0
         return vap, interaction, quality, robot
+
+    def perceived(self) -> tuple[np.ndarray, np.ndarray]:
+        """The observation's perception row (the "vap" block, maybe the perception's own row)
+        and the interaction statistics (clipped) after ``step_index`` steps."""
+        done = int(self._frames_done[self.step_index])
+        vap = self.perception.observe(done if done <= 0 else self._row(done - 1) + 1)
+        stats = self._stats[min(done, len(self._stats)) - 1] if done > 0 else NEUTRAL_STATS
+        if self._tracker is not None and done > 0:
+            stats = clip_stats(stats)
+        return vap, stats
 
     def observation(self) -> OrderedDict[str, np.ndarray]:
         """The observation blocks by name (contract ``OBS_BLOCKS`` order, float32 copies)."""

@@ -199,9 +199,10 @@ class MediationVectorEnv(VectorEnv):
         self._dialogue_ids = np.empty(n, object)
         self._envs = np.arange(n)
         self._closed = cfg.closed_loop
-        # Open loop and without the shift term (which remembers the episode's claimed floor
-        # transfers), the steps without interventions run on the vectorised path.
-        self._vector_path = not self._closed and self._weights.gaze_shift == 0
+        # The shift term remembers the episode's claimed floor transfers: with it every step
+        # goes through the task.
+        self._path = ("task" if self._weights.gaze_shift != 0 else
+                      "closed" if self._closed else "open")
         self._obs = self._empty_obs()
 
     def _perception(self):
@@ -263,11 +264,11 @@ class MediationVectorEnv(VectorEnv):
             (CLEAN_SNR_DB if p.audio_snr_db is None else min(p.audio_snr_db, CLEAN_SNR_DB))
             / CLEAN_SNR_DB, -1.0), 1.0)
         self._snr[i], self._latency[i] = snr, p.latency_s
-        if self._vector_path:  # the observation's rows, known at reset (index 0: nothing yet)
+        if self._path == "open":  # the observation's rows, known at reset (index 0: nothing yet)
             self._put("_vap", i, np.concatenate([NEUTRAL_VAP_ROW[None], p.rows]))
             self._put("_stats", i, np.concatenate([NEUTRAL_STATS[None], task._stats]))
-            self._put("_expected", i, task.reward.ref.expected[:n])
-            self._baseline[i] = task.reward.ref.baseline
+        self._put("_expected", i, task.reward.ref.expected)  # closed loop: the recording's
+        self._baseline[i] = task.reward.ref.baseline
         self._write_obs(i, task.observation_blocks())
         return {"time": 0.0, "dialogue_id": d.id, "start_s": start,
                 "looked_at": sensed.looked_at, "robot_speaking": False, "truth": truth}
@@ -293,21 +294,31 @@ class MediationVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terms = {t: np.zeros(n) for t in REWARD_TERMS}
         ignored = np.zeros(n, bool)
-        # The sub-environments stepped by their own task this step (module docstring); on the
-        # vectorised path only an intervention's start and its verdict go through the task.
-        slow = np.zeros(n, bool) if self._vector_path else live.copy()
+        # Which parts go through each sub-environment's task (module docstring): open loop
+        # only an intervention's start and its verdict; closed loop also the response rules
+        # and the perception; with the shift term the whole step.
+        path = self._path
+        slow = live.copy() if path == "task" else np.zeros(n, bool)
+        closed = live if path == "closed" else np.zeros(n, bool)
         pose = np.minimum(k, self._n_poses - 1)
-        if self._vector_path:
+        own: dict[int, dict[str, float]] = {}  # per env, the terms its task priced this step
+        if path == "open":
             speaking = k * dt < self._speaking_until - 1e-9
             ignored = live & (iv > 0) & speaking  # a request while the robot speaks
             for i in np.flatnonzero(live & (iv > 0) & ~speaking):
-                self._start_intervention(int(i), int(k[i]), int(iv[i]), terms)
-        for i in np.flatnonzero(slow):
+                self._start_intervention(int(i), int(k[i]), int(iv[i]), own)
+        for i in np.flatnonzero(slow | closed):
             task = self.tasks[i]
             ignored[i] = task.begin_step(int(gaze[i]), int(iv[i]))
+            own[int(i)] = task._terms
             if task.conversation is not None:
                 step, _held = task.people_step()  # faces: the held mouth does not move them
                 pose[i] = min(max(step, 0), self._n_poses[i] - 1)
+            self._speaking_until[i] = task._speaking_until
+            if task.interventions:
+                self._last_iv[i] = task.interventions[-1].start
+            self._pending[i] = bool(task._pending)
+            self._settle_at[i] = self._next_settle(task)
         self._target = gaze.copy()  # the commanded target (-1 in joint mode)
         faces = self._faces[self._envs, pose]
         looked, in_view, travel, joints = self.robots.step(gaze, goals, faces, dt)
@@ -317,8 +328,9 @@ class MediationVectorEnv(VectorEnv):
         k1 = k + 1
         self._k[live] = k1[live]
         truncated = live & (k1 >= self._steps)
+        t_now = k1 * dt
+        self._fast_obs(t_now, looked, in_view, joints)
         finals: dict[int, dict[str, Any]] = {}  # the final info keys of the episodes ending
-        slow_obs: dict[int, tuple[np.ndarray, ...]] = {}
         for i in np.flatnonzero(slow):
             task = self.tasks[i]
             task._head_travel = before[i]
@@ -328,30 +340,38 @@ class MediationVectorEnv(VectorEnv):
             rewards[i] = out.reward
             for t in REWARD_TERMS:
                 terms[t][i] = out.terms[t]
-            slow_obs[i] = task.observation_blocks()
+            self._write_obs(int(i), task.observation_blocks())
             self._speaking_until[i] = task._speaking_until
             if out.truncated:
                 finals[int(i)] = {k: v for k, v in out.info.items() if k not in STEP_INFO_KEYS}
-        if self._vector_path:
-            self._fast_rewards(live, k, looked, travel, terms)
-            for i in np.flatnonzero(live & ((k1 >= self._settle_at)
-                                            | (truncated & self._pending))):
-                self._settle(int(i), int(k1[i]), terms)
+        if path != "task":
+            frames = k.copy()  # the ground-truth frame each gaze reward reads
+            vap, inter = self._block("vap"), self._block("interaction")
+            for i in np.flatnonzero(closed):  # the task's end of step, but the reward
+                task = self.tasks[i]
+                task._gaze[k[i]] = looked[i]
+                task._head_travel = self._travel[i]
+                task.step_index = int(k1[i])
+                task.perceive((bool(in_view[i, 0]), bool(in_view[i, 1])))
+                vap[i], inter[i, :_N_STATS] = task.perceived()
+                frames[i] = task.reward_frame(int(k[i]))
+            self._fast_rewards(live, frames, looked, travel, terms)
+            due = live & ((k1 >= self._settle_at) | (truncated & self._pending))
+            for i in np.flatnonzero(due):
+                self._settle(int(i), int(k1[i]), own)
+            for i, priced in own.items():
+                for t in ("appropriate", "inappropriate"):
+                    terms[t][i] = priced[t]
             rewards = np.zeros(n)  # the single env sums its terms in REWARD_TERMS order
             for t in REWARD_TERMS:
                 rewards = rewards + terms[t]
-        t_now = k1 * dt
-        self._fast_obs(t_now, looked, in_view, joints)
-        for i, blocks in slow_obs.items():
-            self._write_obs(i, blocks)
-        if self._vector_path:
             for i in np.flatnonzero(truncated):
                 task = self.tasks[i]
                 task._gaze[:] = self._gaze[i, :self._steps[i]]
                 task._head_travel = float(self._travel[i])
                 task.step_index = int(self._steps[i])
                 finals[int(i)] = task.final_info()
-        infos = self._step_infos(live, slow, terms, t_now, looked, ignored)
+        infos = self._step_infos(live, slow | closed, terms, t_now, looked, ignored)
         terminated = np.zeros(n, bool)
         obs = self._copy_obs()
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -406,29 +426,23 @@ class MediationVectorEnv(VectorEnv):
         terms["head_motion"][rows] = head_motion_reward(travel[rows], self._weights)
 
     def _start_intervention(self, i: int, k: int, intervention: int,
-                            terms: dict[str, np.ndarray]) -> None:
+                            own: dict[int, dict[str, float]]) -> None:
         """Sub-environment ``i`` starts an intervention at step ``k`` (the robot is silent):
-        its task logs and judges it (``MediationTask._intervene``)."""
+        its task logs and judges it (``MediationTask._intervene``), pricing into ``own[i]``."""
         task = self.tasks[i]
         task.step_index = k
-        own = dict.fromkeys(REWARD_TERMS, 0.0)
-        task._intervene(intervention, own)
-        for t in ("appropriate", "inappropriate"):
-            terms[t][i] += own[t]
+        task._intervene(intervention, own.setdefault(i, dict.fromkeys(REWARD_TERMS, 0.0)))
         self._speaking_until[i] = task._speaking_until
         self._last_iv[i] = task.interventions[-1].start
         self._pending[i] = bool(task._pending)
         self._settle_at[i] = self._next_settle(task)
 
-    def _settle(self, i: int, steps_done: int, terms: dict[str, np.ndarray]) -> None:
+    def _settle(self, i: int, steps_done: int, own: dict[int, dict[str, float]]) -> None:
         """The verdicts of sub-environment ``i``'s pending interventions that are due after
-        ``steps_done`` steps (``MediationTask._settle``)."""
+        ``steps_done`` steps (``MediationTask._settle``), priced into ``own[i]``."""
         task = self.tasks[i]
         task.step_index = steps_done
-        own = dict.fromkeys(REWARD_TERMS, 0.0)
-        task._settle(own)
-        for t in ("appropriate", "inappropriate"):
-            terms[t][i] += own[t]
+        task._settle(own.setdefault(i, dict.fromkeys(REWARD_TERMS, 0.0)))
         self._pending[i] = bool(task._pending)
         self._settle_at[i] = self._next_settle(task)
 
@@ -456,7 +470,7 @@ class MediationVectorEnv(VectorEnv):
         step is overwritten by its reset observation)."""
         envs = self._envs
         k1 = np.minimum(self._k, self._frames_done.shape[1] - 1)
-        if self._vector_path:
+        if self._path == "open":
             done = self._frames_done[envs, k1]
             self._block("vap")[:] = self._vap[envs, done]
             stats = self._stats[envs, np.minimum(done, self._stats.shape[1] - 1)]

@@ -112,8 +112,9 @@ def _compare(venv, singles, seed: int, steps: int, mode: str) -> int:
 @pytest.mark.parametrize("extra", [{}, {"obs_mode": "dict", "action_mode": "discrete",
                                         "intervention_s": 0.5},
                                    {"action_mode": "joint", "perception": "oracle",
-                                    "face_dropout": 0.3, "perception_latency_s": 0.1}],
-                         ids=["default", "dict-discrete", "joint-oracle-degraded"])
+                                    "face_dropout": 0.3, "perception_latency_s": 0.1},
+                                   {"reward_gaze_shift": 0.5, "reward_gaze_baseline": 1.0}],
+                         ids=["default", "dict-discrete", "joint-oracle-degraded", "shift-reward"])
 def test_trajectories_equal_single_envs(tiny_corpus, tiny_annotations, response, extra):
     kw = _kw(tiny_corpus, tiny_annotations, response=response, **extra)
     venv = MediationVectorEnv(N, **kw)

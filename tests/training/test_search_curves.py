@@ -133,3 +133,22 @@ def test_intervention_prior_sets_the_starting_probability(space):
     if space == "discrete":
         with pytest.raises(ConfigError, match="policy-gradient"):
             apply_intervention_prior(DQN("MlpPolicy", Probe(), device="cpu"), 0.9)
+
+
+def test_search_and_curves_from_the_command_line(corpus, tmp_path, capsys):
+    from haru_sim.cli import main
+
+    env = [f"--set=corpus={corpus}", "--set=perception=oracle", "--set=episode_seconds=5.0",
+           "--set=n_steps=128", "--set=batch_size=64", "--set=n_epochs=1"]
+    out = tmp_path / "search"
+    assert main(["rl", "search", "--grid", "frame_stack=1,2", "--timesteps", "128",
+                 "--eval-episodes", "1", "--objective", "gaze_correctness", "--out", str(out),
+                 *env]) == 0
+    assert "best:" in capsys.readouterr().out
+    assert len((out / "trials.csv").read_text().splitlines()) == 3
+    assert main(["rl", "search", "--grid", "frame_stack", "--timesteps", "128", *env]) == 2
+    assert "KEY=V1,V2" in capsys.readouterr().err
+    png = tmp_path / "curves.png"
+    assert main(["rl", "curves", "--run", f"ppo={out / 'trial_000'}", "--agents", "",
+                 "--window", "1", "--out", str(png)]) == 0
+    assert png.is_file()

@@ -38,6 +38,9 @@ def register(subparsers) -> None:
     s.add_argument("--workers", type=int, default=None, help="processes (default: up to 2)")
     s.add_argument("--splits", default="0.8,0.1,0.1",
                    help="train,validation,test fractions of the sessions (default 0.8,0.1,0.1)")
+    s.add_argument("--only-splits", default=None,
+                   help="comma-separated splits to synthesise (e.g. test): the same sessions as "
+                        "the whole corpus has in them; the manifest names the ones left out")
     for opt, _, h in _TIMING_KNOBS + _CUE_KNOBS:
         s.add_argument(opt, type=float, default=None, help=h)
     s.add_argument("--faces", action="store_true",
@@ -91,8 +94,12 @@ def _synth(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise ConfigError(f"--splits {args.splits} (--minutes {args.minutes:g} in sessions of "
                           f"--dialogue-minutes {args.dialogue_minutes:g}): {exc}") from None
+    only = None if args.only_splits is None else [k.strip() for k in args.only_splits.split(",")]
+    if only is not None and (not only or not set(only) <= {"train", "validation", "val", "test"}):
+        raise ConfigError(f"--only-splits must be comma-separated split names (train, "
+                          f"validation, test), got {args.only_splits!r}")
     corpus = synthesize_corpus(args.out, args.minutes, seed=args.seed, config=cfg,
-                               workers=args.workers, fractions=fractions)
+                               workers=args.workers, fractions=fractions, only_splits=only)
     print(f"wrote {len(corpus)} sessions to {corpus.root} "
           f"(train {len(corpus.splits['train'])}, validation {len(corpus.splits['validation'])}, "
           f"test {len(corpus.splits['test'])})")

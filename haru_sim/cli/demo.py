@@ -5,8 +5,11 @@ interventions than waiting for silence? The demo answers it on held-out syntheti
 conversations, each step skipped when its output is already there (so a rerun is quick and a
 killed run resumes):
 
-1. synthesise the evaluation corpus (``corpus synth``, seed 1, 42 minutes, split half
-   validation / half test; the shipped model was trained on seed 0, so nothing here was seen);
+1. synthesise the evaluation corpus's test split (``corpus synth --only-splits test``, seed 1,
+   42 minutes split half validation / half test; the shipped model was trained on seed 0, so
+   nothing here was seen). Only the 7 test sessions are written, the same ones the whole
+   corpus has; the validation half is for tuning (``corpus synth`` again without
+   ``--only-splits`` writes it);
 2. render the test sessions' face crops (``corpus faces --split test``, two worker processes,
    from the face render table, which the first run on a machine renders into the user cache);
 3. run the shipped audio+face MM-VAP over them (what ``vap annotate --split test`` writes: the
@@ -70,7 +73,8 @@ def _demo(args: argparse.Namespace) -> int:
     if not (corpus / "manifest.json").exists():
         steps.append(("synthesise", ["corpus", "synth", "--out", str(corpus),
                                                 "--minutes", str(args.minutes), "--seed",
-                                                str(args.corpus_seed), "--splits", "0,0.5,0.5"]))
+                                                str(args.corpus_seed), "--splits", "0,0.5,0.5",
+                                                "--only-splits", "test"]))
     steps += [
         ("faces", ["corpus", "faces", str(corpus), "--split", "test"]),
         (f"MM-VAP outputs of the test split (as `vap annotate --model {args.model} --split test`)",

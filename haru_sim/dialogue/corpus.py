@@ -342,8 +342,11 @@ class Corpus:
 
     @classmethod
     def create(cls, root: str | Path, sessions: list[str], seed: int = 0,
-               fractions: tuple[float, float, float] = (0.8, 0.1, 0.1), **info) -> Corpus:
-        """Write ``manifest.json`` for the session folders ``sessions`` under ``root``."""
+               fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
+               splits: dict[str, list[str]] | None = None, **info) -> Corpus:
+        """Write ``manifest.json`` for the session folders ``sessions`` under ``root``.
+        ``splits``: the splits to record (each a list of ``sessions``); None draws them with
+        :func:`make_splits` from ``seed`` and ``fractions``."""
         root = Path(root)
         if root.exists() and not root.is_dir():
             raise RecordingError(root, "exists and is not a folder (a corpus is a folder)")
@@ -351,7 +354,13 @@ class Corpus:
         for s in sessions:
             if not (root / s / "meta.json").exists():
                 raise RecordingError(root / s / "meta.json", "missing file")
-        splits = make_splits(list(sessions), seed, fractions)
+        if splits is None:
+            splits = make_splits(list(sessions), seed, fractions)
+        else:
+            splits = {k: sorted(v) for k, v in splits.items()}
+            unknown = sorted({s for v in splits.values() for s in v} - set(sessions))
+            if unknown:
+                raise ConfigError(f"splits name sessions not in the corpus: {unknown[:3]}")
         manifest = {"sessions": sorted(sessions), "splits": splits, "seed": seed, **info}
         (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
         return cls(root, sorted(sessions), splits, manifest)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -182,11 +183,18 @@ def _write_one(args) -> tuple[str, float]:
 def synthesize_corpus(out_dir: str | Path, minutes: float, seed: int = 0,
                       config: SynthConfig | None = None, workers: int | None = None,
                       progress: bool = True,
-                      fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)):
+                      fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
+                      only_splits: Sequence[str] | None = None):
     """Write about ``minutes`` of dialogue as sessions of ``config.dialogue_minutes`` each under
     ``out_dir`` plus a manifest with train/validation/test splits (``fractions`` of the
     sessions; ``(0, 0.5, 0.5)`` makes an evaluation-only corpus); returns the Corpus.
-    Session ``i`` uses seed ``[seed, i]`` folded to an int, so sessions are independent."""
+    Session ``i`` uses seed ``[seed, i]`` folded to an int, so sessions are independent.
+
+    ``only_splits`` (e.g. ``["test"]``) synthesises only the sessions those splits get: the
+    same sessions, byte for byte, as the whole corpus has in them (the splits are drawn over
+    every session first). The manifest then lists only what was written, the other splits
+    empty, and names the sessions left out under ``"omitted"``; running again without
+    ``only_splits`` writes the whole corpus."""
     from tqdm import tqdm
 
     from haru_sim.dialogue.corpus import Corpus, make_splits
@@ -201,17 +209,35 @@ def synthesize_corpus(out_dir: str | Path, minutes: float, seed: int = 0,
         raise ConfigError(f"workers must be >= 1, got {workers}")
     n = max(1, int(round(minutes / config.dialogue_minutes)))
     # An impossible split request fails now, not after minutes of synthesis.
-    make_splits([f"s{i}" for i in range(n)], seed, fractions)
+    names = [f"synth-{seed}-{i:04d}" for i in range(n)]
+    splits = make_splits(names, seed, fractions)
+    keep = set(names)
+    if only_splits is not None:
+        wanted = ["validation" if k == "val" else k for k in only_splits]
+        unknown = sorted(set(wanted) - set(splits))
+        if unknown or not wanted:
+            raise ConfigError(f"only_splits must name some of {list(splits)}, "
+                              f"got {list(only_splits)}")
+        keep = {s for k in wanted for s in splits[k]}
+        if not keep:
+            raise ConfigError(f"only_splits {list(only_splits)}: no sessions go to those splits "
+                              f"(fractions {tuple(fractions)})")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     per = minutes / n
     cfg = SynthConfig(**{**config.__dict__, "dialogue_minutes": per})
     seeds = np.random.SeedSequence(seed).generate_state(n)
-    jobs = [(cfg, int(seeds[i]), f"synth-{seed}-{i:04d}", str(out)) for i in range(n)]
+    jobs = [(cfg, int(seeds[i]), names[i], str(out)) for i in range(n) if names[i] in keep]
     workers = workers or min(2, mp.cpu_count() or 1)
     ids = []
-    with _context().Pool(workers, maxtasksperchild=1) as pool:
-        for sid, _ in tqdm(pool.imap(_write_one, jobs), total=n, desc="synth", unit="session",
-                           disable=not progress):
+    with _context().Pool(min(workers, len(jobs)), maxtasksperchild=1) as pool:
+        for sid, _ in tqdm(pool.imap(_write_one, jobs), total=len(jobs), desc="synth",
+                           unit="session", disable=not progress):
             ids.append(sid)
-    return Corpus.create(out, ids, seed=seed, fractions=fractions, source="haru_sim synthetic")
+    info: dict = {"source": "haru_sim synthetic"}
+    if only_splits is not None:
+        info["omitted"] = {k: [s for s in v if s not in keep] for k, v in splits.items()
+                           if not set(v) <= keep}
+    return Corpus.create(out, ids, seed=seed, fractions=fractions,
+                         splits={k: [s for s in v if s in keep] for k, v in splits.items()},
+                         **info)

@@ -127,6 +127,10 @@ class HaruMediationEnv(gym.Env, EzPickle):
 
     Register with ``import haru_sim.env`` (or ``gym.register_envs(haru_sim.env)``), then
     ``gymnasium.make("haru_sim/Mediation-v0", preset="default", corpus=..., annotations=...)``.
+    ``gymnasium.make_vec("haru_sim/Mediation-v0", num_envs=N,
+    vectorization_mode="vector_entry_point", ...)`` steps N episodes at once in NumPy
+    (:class:`haru_sim.env.vector.MediationVectorEnv`: the same episodes with kinematic motors;
+    offline perception modes).
 
     ## Action Space
     ``action_mode="multidiscrete"`` (default): ``MultiDiscrete([3, 3])`` = (gaze target,

@@ -58,6 +58,7 @@ class MediationPhysics:
         self.obs_joints = np.array([idx[n] for n in OBSERVED_JOINTS])
         s = self.scene
         self.joint_scale = np.maximum(np.abs(s.lows), np.abs(s.highs))
+        self._obs_scale = self.joint_scale[self.obs_joints]
         self._face_sites = np.array([s.people[k].face_site for k in ("A", "B")])
         # A face within tolerance_deg of the ray: cos(angle) >= cos(tolerance).
         self._cos_tol = math.cos(math.radians(tolerance_deg))
@@ -110,7 +111,8 @@ class MediationPhysics:
 
     def _sensed(self, travel: float) -> Sensed:
         who, in_view = self.sense()
-        joints = np.clip(self._q[self.obs_joints] / self.joint_scale[self.obs_joints], -1, 1)
+        # minimum/maximum: np.clip's values at less cost per step
+        joints = np.minimum(np.maximum(self._q[self.obs_joints] / self._obs_scale, -1.0), 1.0)
         return Sensed(looked_at=who, faces_in_view=in_view, head_travel=travel, joints=joints)
 
     # -- the robot -------------------------------------------------------------------------------
@@ -140,7 +142,7 @@ class MediationPhysics:
             if r._target_name is not None:  # track the person's face where it is now
                 r.controller.set_target(r.target_point(r._target_name))
             setpoint = r.controller.update(r.tick)
-            d.qpos[s.qpos_adr] = np.clip(setpoint, s.lows, s.highs)
+            d.qpos[s.qpos_adr] = np.minimum(np.maximum(setpoint, s.lows), s.highs)
             d.qvel[s.dof_adr] = 0.0
             mujoco.mj_kinematics(m, d)
             mujoco.mj_camlight(m, d)

@@ -23,17 +23,17 @@ it, open and closed loop), with one difference, the motors:
   joints agree at rest and on slow pursuits (median difference under 1 % of a range) and
   differ during saccades, where the servo trails the ramp (``tests/env/test_vector.py``
   asserts at least 97 %, a median under 0.01 and a maximum under 0.5).
-- **What is vectorised.** The motors and gaze geometry of all N robots; open loop, the whole
-  step of every sub-environment that neither starts an intervention nor has one whose verdict
-  is due: the perception row lookup (perception rows, interaction statistics and expected gaze
-  are known at reset), the quality block, the gaze and head-motion reward (the single env's
-  functions, :mod:`haru_sim.env.reward`, on arrays), the observation and the infos; a request
-  while the robot speaks is ignored there too. A sub-environment that starts an intervention
-  or settles one, and every sub-environment in closed loop (the people's response rules, the
-  clock map and the statistics over the mapped rows) or with ``reward_gaze_shift`` (its
-  claimed transfers), runs its step through the single environment's own
-  :class:`~haru_sim.env.task.MediationTask` (one Python path per such sub-environment), so
-  the judge, the reward and the scores are the single environment's code.
+- **What is vectorised.** The motors and gaze geometry of all N robots, the gaze and
+  head-motion reward (the single env's functions, :mod:`haru_sim.env.reward`, on arrays),
+  the observation's blocks and the infos. What stays per sub-environment is the single
+  environment's own :class:`~haru_sim.env.task.MediationTask`, called only for what needs
+  it, so the judge, the response rules and the scores are the single environment's code:
+  open loop, an intervention's start and its verdict (the perception rows, statistics and
+  expected gaze are known at reset; a request while the robot speaks is ignored without
+  it); closed loop, also each step's response rules (``begin_step``), the perception and
+  the statistics over the mapped rows (``perceive``, ``perceived``) and the reward's frame;
+  with ``reward_gaze_shift`` (its claimed transfers) the whole step. Episode ends (the
+  scores) and resets are per sub-environment too.
 - **Perception.** The offline modes (precomputed, oracle, va_only, calibrated); ``live`` (a
   model run frame by frame) is refused with a :class:`~haru_sim.errors.ConfigError`: use
   the single environment, or one per process.
@@ -317,8 +317,9 @@ class MediationVectorEnv(VectorEnv):
             self._speaking_until[i] = task._speaking_until
             if task.interventions:
                 self._last_iv[i] = task.interventions[-1].start
-            self._pending[i] = bool(task._pending)
-            self._settle_at[i] = self._next_settle(task)
+            if task._pending or self._pending[i]:
+                self._pending[i] = bool(task._pending)
+                self._settle_at[i] = self._next_settle(task)
         self._target = gaze.copy()  # the commanded target (-1 in joint mode)
         faces = self._faces[self._envs, pose]
         looked, in_view, travel, joints = self.robots.step(gaze, goals, faces, dt)

@@ -10,7 +10,8 @@ A session is a folder ``<id>/``:
 - ``cues.npz``: per speaker and cue ``{A|B}/{name}/values`` (float32), ``.../rate``, ``.../columns``.
 - ``faces_A.npz`` / ``faces_B.npz`` (optional): ``frames`` uint8, ``present`` bool, ``fps``.
 
-:func:`read_session` reads the audio lazily (``soundfile`` windows, no whole-file read).
+:func:`read_session` reads the audio lazily (``soundfile`` windows, no whole-file read) and the
+face crops on first use (:class:`NpzFrames`).
 
 A corpus is a folder of sessions plus ``manifest.json``: ``{"sessions": [...], "splits":
 {"train": [...], "validation": [...], "test": [...]}, "seed": s, ...}``; splits are by
@@ -228,12 +229,91 @@ def read_session(directory: str | Path) -> Dialogue:
             faces.append(None)
             continue
         try:
-            z = np.load(p)
-            faces.append(FaceStream(fps=float(z["fps"]), frames=z["frames"], present=z["present"]))
+            with np.load(p) as z:
+                fps, present = float(z["fps"]), z["present"]
+            faces.append(FaceStream(fps=fps, frames=NpzFrames.open(p), present=present))
         except Exception as exc:
             raise RecordingError(p, f"unreadable face stream ({exc})") from exc
     return Dialogue(meta=m, duration=duration, va=va, audio=audio, words=words,
                     faces=(faces[0], faces[1]), cues=cues, events=events)
+
+
+class NpzFrames:
+    """The ``frames`` of a face stream file, decompressed on first use.
+
+    A session read for its voice activity and audio alone (an evaluation episode whose
+    perception is precomputed) then does not pay for its crops (2 x 18 MB per 3-minute
+    session). Reading the file checks the array's header; slices along the first axis stay
+    lazy (a dialogue window slices its faces); anything else (an index, ``np.asarray``, an
+    array method) decompresses the file once and works on the array."""
+
+    def __init__(self, path: Path, shape: tuple[int, ...], dtype: np.dtype,
+                 start: int = 0, stop: int | None = None, root: NpzFrames | None = None):
+        self.path, self.dtype = path, np.dtype(dtype)
+        self._file_shape = tuple(shape)
+        self._start, self._stop = start, shape[0] if stop is None else stop
+        self._root = self if root is None else root
+        self._array: np.ndarray | None = None
+
+    @classmethod
+    def open(cls, path: Path) -> NpzFrames:
+        """The frames of ``path`` (only the array's header is read)."""
+        import zipfile
+
+        fmt = np.lib.format
+        with zipfile.ZipFile(path) as zf, zf.open("frames.npy") as fh:
+            version = fmt.read_magic(fh)
+            read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+        return cls(Path(path), shape, dtype)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (self._stop - self._start, *self._file_shape[1:])
+
+    @property
+    def ndim(self) -> int:
+        return len(self._file_shape)
+
+    def __len__(self) -> int:
+        return self._stop - self._start
+
+    def _whole(self) -> np.ndarray:
+        root = self._root
+        if root._array is None:
+            try:
+                with np.load(root.path) as z:
+                    root._array = z["frames"]
+            except Exception as exc:
+                raise RecordingError(root.path, f"unreadable face stream ({exc})") from exc
+        return root._array
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        a = self._whole()[self._start:self._stop]
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+    def __getitem__(self, key):
+        if isinstance(key, slice) and key.step in (None, 1):
+            i0, i1, _ = key.indices(len(self))
+            return NpzFrames(self.path, self._file_shape, self.dtype, self._start + i0,
+                             self._start + max(i0, i1), self._root)
+        return np.asarray(self)[key]
+
+    def __eq__(self, other):
+        return np.asarray(self) == other
+
+    def __ne__(self, other):
+        return np.asarray(self) != other
+
+    __hash__ = None  # type: ignore[assignment]  (an array-like, as numpy's arrays)
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):  # not set yet (unpickling): never the array's
+            raise AttributeError(name)
+        return getattr(np.asarray(self), name)
+
+    def __repr__(self) -> str:
+        return f"NpzFrames({self.path}, shape={self.shape}, dtype={self.dtype})"
 
 
 def _names(x) -> bool:

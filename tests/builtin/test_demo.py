@@ -95,3 +95,46 @@ def test_only_the_test_split_is_synthesised_and_it_is_the_whole_corpus_test_spli
     assert cli.main(["corpus", "synth", "--out", str(tmp_path / "cli"), "--minutes", "1",
                      "--only-splits", "test,nope"]) == 2
     assert "--only-splits" in capsys.readouterr().err and not (tmp_path / "cli").exists()
+
+
+def test_face_crops_are_decompressed_only_when_read(tmp_path):
+    """An evaluation episode reads its session and a window of it for every episode; the face
+    crops stay compressed on disk until something reads them, and then read as before."""
+    import pickle
+
+    import numpy as np
+
+    from haru_sim.dialogue.corpus import NpzFrames, read_session, write_session
+    from haru_sim.dialogue.model import Dialogue, DialogueMeta, FaceStream
+    from haru_sim.errors import RecordingError
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, (100, 8, 8), dtype=np.uint8)
+    present = rng.random(100) < 0.9
+    d = Dialogue(meta=DialogueMeta("s"), duration=4.0,
+                 va=(np.array([[0.1, 1.0]]), np.zeros((0, 2))),
+                 faces=(FaceStream(25.0, frames, present), None))
+    write_session(d, tmp_path / "s")
+    r = read_session(tmp_path / "s")
+    lazy = r.faces[0].frames
+    assert isinstance(lazy, NpzFrames) and lazy.shape == (100, 8, 8) and len(lazy) == 100
+    assert lazy.dtype == np.uint8 and lazy.ndim == 3 and r.faces[1] is None
+    w = r.window(1.0, 2.6)  # 25 fps: frames 25..65
+    assert isinstance(w.faces[0].frames, NpzFrames) and w.faces[0].frames.shape == (40, 8, 8)
+    assert lazy._array is None  # nothing decompressed yet
+    np.testing.assert_array_equal(w.faces[0].frames, frames[25:65])
+    np.testing.assert_array_equal(w.faces[0].frames[3:7], frames[28:32])
+    np.testing.assert_array_equal(lazy[::2, ::2], frames[::2, ::2])
+    np.testing.assert_array_equal(lazy[r.faces[0].present], frames[present])
+    assert (lazy == frames).all() and lazy.astype(int).sum() == frames.astype(int).sum()
+    np.testing.assert_array_equal(np.asarray(pickle.loads(pickle.dumps(w.faces[0].frames))),
+                                  frames[25:65])
+    # A file whose crops cannot be decompressed: a RecordingError naming it, when read.
+    data = bytearray((tmp_path / "s" / "faces_A.npz").read_bytes())
+    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)
+    (tmp_path / "s" / "faces_A.npz").write_bytes(bytes(data))
+    with pytest.raises(RecordingError, match="faces_A.npz"):
+        np.asarray(read_session(tmp_path / "s").faces[0].frames)
+    (tmp_path / "s" / "faces_A.npz").write_bytes(b"not a zip")
+    with pytest.raises(RecordingError, match="unreadable face stream"):
+        read_session(tmp_path / "s")

@@ -17,8 +17,9 @@ killed run resumes):
 4. score the reactive silence baseline, the MM-VAP mediator and the oracle on the test split,
    three seeds each (``evaluate``), and print the table with paired differences.
 
-Each step prints its wall time; on an idle two-core machine the whole demo takes about three
-minutes after the install.
+Each step prints its wall time and its CPU time (user + system, of this process and of the
+worker processes it started): on a busy machine the CPU time is the fair measure, and on an
+idle two-core machine the wall time is about half of it (every step runs in two processes).
 """
 
 from __future__ import annotations
@@ -87,17 +88,39 @@ def _demo(args: argparse.Namespace) -> int:
     ]
     print("haru-sim demo: predictive mediation (MM-VAP) vs. the reactive silence baseline, "
           f"on the held-out synthetic corpus {corpus}")
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), cpu_seconds()
     for i, (title, step) in enumerate(steps, 1):
         shown = f"haru-sim {' '.join(step)}" if isinstance(step, list) else title
         print(f"\n[{i}/{len(steps)}] {shown}", flush=True)
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), cpu_seconds()
         code = main(step) if isinstance(step, list) else step()
-        print(f"[{i}/{len(steps)}] done in {time.perf_counter() - t:.0f} s", flush=True)
+        print(f"[{i}/{len(steps)}] done in {time.perf_counter() - t:.0f} s "
+              f"(CPU {cpu_seconds() - cpu:.0f} s)", flush=True)
         if code:
             return code
-    print(f"\nharu-sim demo: {time.perf_counter() - start:.0f} s in all")
+    print(f"\nharu-sim demo: {time.perf_counter() - start:.0f} s in all "
+          f"(CPU {cpu_seconds() - cpu_start:.0f} s)")
     return 0
+
+
+def cpu_seconds() -> float:
+    """CPU time (user + system) so far of this process and of the processes it started: those
+    it has waited for, and on Linux those still running (a multiprocessing forkserver, with the
+    workers it has waited for), read from ``/proc``."""
+    import os
+    import resource
+
+    total = sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+    me, tick = os.getpid(), os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:  # after the command name: state, ppid, ..., utime, stime, cutime, cstime
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == me:
+                total += sum(int(x) for x in fields[11:15]) / tick
+        except (OSError, IndexError, ValueError):  # gone meanwhile, or not Linux's format
+            continue
+    return total
 
 
 def _test_sessions(corpus: Path) -> list[str]:

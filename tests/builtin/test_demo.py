@@ -138,3 +138,27 @@ def test_face_crops_are_decompressed_only_when_read(tmp_path):
     (tmp_path / "s" / "faces_A.npz").write_bytes(b"not a zip")
     with pytest.raises(RecordingError, match="unreadable face stream"):
         read_session(tmp_path / "s")
+
+
+def _burn(seconds: float) -> float:
+    import time
+
+    t0 = time.process_time()
+    while time.process_time() - t0 < seconds:
+        pass
+    return time.process_time() - t0
+
+
+@pytest.mark.skipif(not __import__("os").path.isdir("/proc"), reason="reads /proc (Linux)")
+def test_cpu_seconds_counts_the_workers_a_forkserver_has_finished():
+    """The demo's CPU figures include the synthesis workers, children of a forkserver that
+    lives on after each step (so never waited for by this process)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("forkserver")
+    before = demo.cpu_seconds()
+    with ctx.Pool(1, maxtasksperchild=1) as pool:
+        burnt = pool.apply(_burn, (0.3,))
+        pool.close()
+        pool.join()
+    assert burnt >= 0.3 and demo.cpu_seconds() - before >= 0.28

@@ -95,12 +95,14 @@ class EnvConfig:
     scoring: dict = field(default_factory=dict)
     # The reward weights (haru_sim/env/reward.py has the table): per second on an expected
     # person (0.05 a step at 20 Hz); the share of the recording's floor-share baseline taken
-    # off it (1: a static gaze earns nothing); per floor transfer reached in time; per judged
+    # off it (1: a static gaze earns nothing); per floor transfer reached in time; per false
+    # gaze shift (the scorer's: onto someone who neither holds nor soon takes the floor); per judged
     # intervention; per radian of head travel. These defaults are the reward of earlier
     # versions; agents/rl/*.yml turn the baseline and the shift term on.
     reward_gaze: float = 1.0
     reward_gaze_baseline: float = 0.0
     reward_gaze_shift: float = 0.0
+    reward_false_shift: float = 0.0
     reward_appropriate: float = 1.0
     reward_inappropriate: float = -1.0
     reward_head_motion: float = -0.01

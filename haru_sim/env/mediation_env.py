@@ -171,7 +171,8 @@ class HaruMediationEnv(gym.Env, EzPickle):
       ``reward_gaze_baseline`` (0; 1 makes any static gaze earn zero over the window) times
       the share of the window in which that person is expected; plus ``reward_gaze_shift``
       (0) once per floor transfer whose new holder the gaze moves onto within the anticipation
-      window or ``quick_shift_s`` after the onset. Closed loop it is read from the recording at
+      window or ``quick_shift_s`` after the onset; plus ``reward_false_shift`` (0) per arrival
+      the scorer counts as a false gaze shift. Closed loop it is read from the recording at
       the recording time the step starts at: the conversation's future (who speaks next) is
       not known yet, so this approximates the scorer, which reads the simulated conversation
       once it has happened;
@@ -235,7 +236,8 @@ class HaruMediationEnv(gym.Env, EzPickle):
     ``perception_latency_s``, ``audio_snr_db``, ``face_dropout``, ``av_desync_s``,
     ``face_view_margin``, ``motor_speed_scale``, ``motor_rate_hz`` (100, or 20 for speed),
     ``physics`` ("mujoco" or "kinematic"), ``gaze_tolerance_deg``, ``intervention_s``,
-    ``scoring`` (other ``ScoringConfig`` fields), ``reward_gaze``, ``reward_gaze_baseline``, ``reward_gaze_shift``, ``reward_appropriate``,
+    ``scoring`` (other ``ScoringConfig`` fields), ``reward_gaze``, ``reward_gaze_baseline``, ``reward_gaze_shift``, ``reward_false_shift``,
+    ``reward_appropriate``,
     ``reward_inappropriate``, ``reward_head_motion``, ``response`` ("closed_loop" /
     "open_loop"), ``response_params`` (``ResponseConfig`` fields), ``robot_self_noise_db``
     (closed loop, live perception: the robot's own voice on the people's microphones, dB

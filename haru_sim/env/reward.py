@@ -22,6 +22,11 @@ term                   weight (default)             scale
                                                     metric's "reached within 300 ms"); a gaze
                                                     already there earns nothing, so it cannot
                                                     be farmed by staying still
+``gaze`` (false shift) ``reward_false_shift`` (0.0) per arrival of the gaze on a person who does
+                                                    not hold the floor then and does not take it
+                                                    within ``false_shift_horizon_s`` (the
+                                                    scorer's false gaze shift): negative, so the
+                                                    shift term cannot be farmed by jitter either
 ``appropriate``        ``reward_appropriate`` (1)   per intervention the judge finds
                                                     appropriate that covers its opportunity
 ``inappropriate``      ``reward_inappropriate``     per intervention the judge finds
@@ -33,10 +38,12 @@ term                   weight (default)             scale
 
 The judge is the scorer's (:class:`~haru_sim.mediation.scoring.InterventionJudge`, closed loop
 as the task runs it); this module only prices its verdicts. The defaults reproduce the reward
-of earlier versions exactly (``reward_gaze_baseline`` and ``reward_gaze_shift`` 0); the RL
-baselines' hyperparameter files (``agents/rl/*.yml``) switch the baseline and the shift term on.
+of earlier versions exactly (``reward_gaze_baseline``, ``reward_gaze_shift`` and
+``reward_false_shift`` 0); the RL baselines' hyperparameter files (``agents/rl/*.yml``) switch
+them on.
 
-The per-step functions (:func:`gaze_reward`, :func:`shift_reward`, :func:`head_motion_reward`,
+The per-step functions (:func:`gaze_reward`, :func:`shift_reward`, :func:`false_shift_reward`,
+:func:`head_motion_reward`,
 :func:`verdict_reward`) take NumPy arrays as well as scalars, so a vectorised env prices a batch
 of steps with the same code; :class:`GazeReference` holds an episode's arrays (built once per
 episode from its :class:`~haru_sim.mediation.scoring.GroundTruth`) and :class:`EpisodeReward`
@@ -66,6 +73,7 @@ class RewardWeights:
     gaze: float = 1.0
     gaze_baseline: float = 0.0
     gaze_shift: float = 0.0
+    false_shift: float = 0.0
     appropriate: float = 1.0
     inappropriate: float = -1.0
     head_motion: float = -0.01
@@ -74,7 +82,8 @@ class RewardWeights:
     def of(cls, config: Any) -> RewardWeights:
         """The weights of an :class:`~haru_sim.env.config.EnvConfig`."""
         return cls(gaze=config.reward_gaze, gaze_baseline=config.reward_gaze_baseline,
-                   gaze_shift=config.reward_gaze_shift, appropriate=config.reward_appropriate,
+                   gaze_shift=config.reward_gaze_shift, false_shift=config.reward_false_shift,
+                   appropriate=config.reward_appropriate,
                    inappropriate=config.reward_inappropriate,
                    head_motion=config.reward_head_motion)
 
@@ -107,6 +116,14 @@ def shift_reward(arrived_on: Any, shift_target: Any, weights: RewardWeights) -> 
     return weights.gaze_shift * ((arrived_on >= 0) & (arrived_on == shift_target))
 
 
+def false_shift_reward(arrived_on: Any, false_arrival: Any, weights: RewardWeights
+                       ) -> np.ndarray:
+    """``reward_false_shift`` where the gaze has just moved onto ``arrived_on`` (-1: no
+    arrival) and ``false_arrival`` (..., 2), the frame's :attr:`GazeReference.false_arrival`,
+    says that person neither holds the floor nor takes it within the horizon."""
+    return weights.false_shift * _pick(false_arrival, arrived_on).astype(np.float64)
+
+
 def head_motion_reward(head_travel: Any, weights: RewardWeights) -> np.ndarray:
     """The ``head_motion`` term of a step whose hinge joints travelled ``head_travel`` rad."""
     return weights.head_motion * np.asarray(head_travel, dtype=np.float64)
@@ -134,19 +151,24 @@ class GazeReference:
             (anticipation window before the onset, up to ``quick_shift_s`` after) holds the
             frame, else -1.
         shift_index: ``(m,)`` which transfer that is (-1: none), so each is paid once.
+        false_arrival: ``(m, 2)`` bool, an arrival on A / B at the frame is a false gaze shift
+            (that person does not hold the floor and does not take it within the scorer's
+            ``false_shift_horizon_s``); all False when not asked for.
     """
 
     expected: np.ndarray
     baseline: np.ndarray
     shift_target: np.ndarray
     shift_index: np.ndarray
+    false_arrival: np.ndarray
 
     @classmethod
-    def of_truth(cls, truth: GroundTruth, n: int | None = None,
-                 shifts: bool = True) -> GazeReference:
+    def of_truth(cls, truth: GroundTruth, n: int | None = None, shifts: bool = True,
+                 false_shifts: bool = True) -> GazeReference:
         """The reference of ``truth``; ``n``: the window's frames (closed loop the ground
         truth runs on to the dialogue's end; the baseline is the window's); ``shifts=False``
-        leaves the transfer arrays empty (-1: no shift term to price)."""
+        / ``false_shifts=False`` leave the transfer / false-arrival arrays empty (no such term
+        to price)."""
         expected = truth.expected
         n = truth.n if n is None else max(1, min(int(n), truth.n))
         baseline = expected[:n].mean(axis=0)
@@ -158,7 +180,16 @@ class GazeReference:
         for k, (start, onset, to) in enumerate(windows):
             stop = min(truth.n, onset + late + 1)
             target[start:stop], index[start:stop] = to, k
-        return cls(expected, baseline, target, index)
+        false_arrival = np.zeros((truth.n, 2), bool)
+        if false_shifts:
+            horizon = int(round(cfg.false_shift_horizon_s * truth.frame_rate))
+            for person in (0, 1):
+                holds = (truth.holder == person).astype(np.int64)
+                # frames t .. t + horizon in which the person holds the floor (a window sum)
+                ahead = np.concatenate([np.cumsum(holds[::-1])[::-1], [0]])
+                stop = np.minimum(np.arange(truth.n) + horizon + 1, truth.n)
+                false_arrival[:, person] = (ahead[:truth.n] - ahead[stop]) == 0
+        return cls(expected, baseline, target, index, false_arrival)
 
 
 class EpisodeReward:
@@ -168,7 +199,8 @@ class EpisodeReward:
 
     def __init__(self, weights: RewardWeights, truth: GroundTruth, n_steps: int, dt: float):
         self.weights, self.dt = weights, float(dt)
-        self.ref = GazeReference.of_truth(truth, n_steps, shifts=weights.gaze_shift != 0)
+        self.ref = GazeReference.of_truth(truth, n_steps, shifts=weights.gaze_shift != 0,
+                                          false_shifts=weights.false_shift != 0)
         self._previous = -1
         self._claimed: set[int] = set()
 
@@ -193,6 +225,8 @@ class EpisodeReward:
             if bonus:
                 self._claimed.add(k)
                 gaze += bonus
+        if w.false_shift and arrived >= 0 and ref.false_arrival[frame, arrived]:
+            gaze += w.false_shift
         terms["gaze"] = gaze
         terms["head_motion"] = float(head_motion_reward(head_travel, w))
 

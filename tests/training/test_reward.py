@@ -12,6 +12,7 @@ from haru_sim.env.reward import (
     EpisodeReward,
     GazeReference,
     RewardWeights,
+    false_shift_reward,
     gaze_reward,
     head_motion_reward,
     shift_reward,
@@ -132,3 +133,23 @@ def test_env_prices_steps_with_the_designed_reward(corpus, response):
     # The gaze reaches A at most once (the move from the home target); the rest is the
     # baseline-relative credit of a still gaze: about nothing.
     assert shifts <= 1 and abs(total - 0.5 * shifts) < 0.1 * task.n * task.dt
+
+
+def test_the_false_shift_term_prices_what_the_scorer_counts():
+    from haru_sim.mediation.scoring import EpisodeTimeline, score_episode
+
+    truth = _truth()
+    w = RewardWeights(gaze=0.0, false_shift=-0.5)
+    rng = np.random.default_rng(3)
+    gaze = [int(g) for g in rng.choice([-1, 0, 1], truth.n, p=[0.1, 0.45, 0.45])]
+    paid = _run(EpisodeReward(w, truth, truth.n, 1 / RATE), gaze)
+    scores = score_episode(EpisodeTimeline(va=truth.va, gaze=np.array(gaze, np.int8),
+                                           interventions=[], frame_rate=RATE), truth=truth)
+    expected = -0.5 * scores.false_gaze_shifts_per_min * truth.n / RATE / 60
+    assert paid.sum() == pytest.approx(expected) and paid.sum() < -1.0  # jitter costs
+    # following the floor holder makes no false shift
+    follow = [int(h) if h >= 0 else 0 for h in truth.holder]
+    assert _run(EpisodeReward(w, truth, truth.n, 1 / RATE), follow).sum() == 0.0
+    np.testing.assert_allclose(
+        false_shift_reward(np.array([-1, 0, 1]), np.array([[1, 1], [1, 0], [1, 0]], bool), w),
+        [0.0, -0.5, 0.0])

@@ -135,6 +135,8 @@ class HeadroomRow:
     high: float | None
     baseline: float | None  # the baseline's value
     bound: float | None  # the bound's value
+    #: False where the bound is no better than the baseline: no headroom, no share
+    bound_better: bool = True
 
 
 def headroom(records: Sequence[dict], agents: Sequence[str], baseline: str, bound: str,
@@ -147,8 +149,15 @@ def headroom(records: Sequence[dict], agents: Sequence[str], baseline: str, boun
         base, top = per_dialogue(records, baseline, metric), per_dialogue(records, bound, metric)
         base_v = _value(base, ratio)
         top_v = _value(top, ratio)
+        up = metric_spec(metric).higher_is_better
+        better = (base_v is not None and top_v is not None and up is not None
+                  and (top_v - base_v) * (1 if up else -1) > 0)
         for agent in agents:
             if agent in (baseline, bound):
+                continue
+            if not better:  # a "bound" that is not above the baseline leaves no headroom
+                rows.append(HeadroomRow(agent, metric, 0, None, None, None, base_v, top_v,
+                                        bound_better=False))
                 continue
             vals = per_dialogue(records, agent, metric)
             est = (headroom_ratio_share(vals, base, top, n_boot=n_boot, seed=seed) if ratio
@@ -181,13 +190,15 @@ def headroom_markdown(rows: Sequence[HeadroomRow], baseline: str, bound: str,
         cells = [m, _fmt(first.baseline), _fmt(first.bound)]
         for a in agents:
             r = cell.get((a, m))
-            cells.append("-" if r is None else _ci(r.share, r.low, r.high))
+            cells.append("-" if r is None else (_ci(r.share, r.low, r.high) if r.bound_better
+                                                else f"{bound} not better"))
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"Share of the {baseline}-to-{bound} headroom, (agent - {baseline}) / "
               f"({bound} - {baseline}), per metric (1: as good as {bound}; 0: no better than "
               f"{baseline}; negative: worse), with 95 % cluster bootstrap intervals over "
               "dialogues; ratios pooled. Where the two columns of values are close the share "
-              "is noise."]
+              f"is noise; where {bound} is no better than {baseline} there is no headroom "
+              "and no share."]
     return "\n".join(lines) + "\n"
 
 

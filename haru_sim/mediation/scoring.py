@@ -19,14 +19,14 @@ reward and the video's colours all call it. The definitions (see docs/scoring.md
   gaze is on an expected person (looking at the group or elsewhere is not on anybody).
 - **Shift gaze latency**: for each floor transfer, the time from the new holder's onset to the
   gaze arriving on them; negative means it arrived before the onset (anticipation). A gaze
-  that is already on them when the anticipation window opens and stays on them up to the
-  onset never moved for the shift: it is an *unmoved* shift, counted apart
-  (``unmoved_shifts``), with no latency, and is left out of the share within 300 ms (a gaze
-  that never leaves one person would otherwise score half the shifts as anticipated). One
-  that was on them at the window's start but left before the onset arrives when it returns.
-  If the
-  gaze never reaches them before the next transfer, the shift has no latency and counts as
-  not within 300 ms. Reported: the median over the moved shifts and the share of the moved
+  already on them when the anticipation window opens counts as arriving at that start. A gaze
+  that was on them through the whole previous turn (from the previous transfer's onset, or
+  the episode's start, to this onset) never moved for the shift: it is an *unmoved* shift,
+  counted apart (``unmoved_shifts``), with no latency, and is left out of the share within
+  300 ms (a gaze that never leaves one person would otherwise score half the shifts as
+  anticipated). One that was on them at the window's start but left before the onset
+  arrives when it returns. If the gaze never reaches them before the next transfer, the shift
+  has no latency and counts as not within 300 ms. Reported: the median over the moved shifts and the share of the moved
   shifts (``moved_shifts = shifts - unmoved_shifts``) within ``quick_shift_s`` (300 ms).
 - **False gaze shifts per minute**: the gaze moved onto a person who does not hold the floor
   then and does not take it within ``false_shift_horizon_s`` (2 s).
@@ -483,8 +483,8 @@ METRICS: tuple[MetricSpec, ...] = (
                "floor transfers the gaze moved for and reached within quick_shift_s of the "
                "onset"),
     MetricSpec("unmoved_share", "ratio", "unmoved_shifts", "shifts", None, "share",
-               "floor transfers the gaze was already on the new holder for, from the "
-               "anticipation window's start to the onset (no latency: not anticipation)"),
+               "floor transfers the gaze was on the new holder for through the whole "
+               "previous turn (no latency: not anticipation)"),
     MetricSpec("false_gaze_shifts_per_min", "mean", higher_is_better=False, unit="1/min",
                description="gaze arrivals on someone who neither holds nor soon takes the "
                            "floor"),
@@ -521,8 +521,8 @@ METRICS: tuple[MetricSpec, ...] = (
     MetricSpec("moved_shifts", "count", unit="count",
                description="floor transfers the gaze was not already on the new holder for"),
     MetricSpec("unmoved_shifts", "count", unit="count",
-               description="floor transfers the gaze stayed on the new holder for throughout "
-                           "the anticipation window (reported apart, no latency)"),
+               description="floor transfers the gaze was on the new holder for through the "
+                           "whole previous turn (reported apart, no latency)"),
     MetricSpec("duration_s", "mean", unit="s", description="episode length"),
     # Closed loop (0, or the recording's balance, open loop); see docs/scoring.md.
     MetricSpec("pre_empted_onsets", "count", higher_is_better=False, unit="count",
@@ -722,13 +722,15 @@ def score_episode(timeline: EpisodeTimeline, config: ScoringConfig | None = None
     latencies: list[float | None] = []
     unmoved = 0
     for k, (start, onset, to) in enumerate(windows):
-        if onset > start and (gaze[start:onset] == to).all():
-            unmoved += 1  # already there and stayed: the gaze did not move for this shift
+        since = windows[k - 1][1] if k > 0 else 0  # the previous transfer's onset
+        if onset > since and (gaze[since:onset] == to).all():
+            unmoved += 1  # on them through the whole previous turn: it never moved for this
             latencies.append(None)
             continue
         end = windows[k + 1][1] if k + 1 < len(windows) else n
-        if gaze[start] == to:  # there at the start, left before the onset: count its return
-            start += int(np.flatnonzero(gaze[start:onset] != to)[0])
+        left = np.flatnonzero(gaze[start:onset] != to)
+        if gaze[start] == to and len(left):  # there at the start, left: count its return
+            start += int(left[0])
         on = np.flatnonzero(gaze[start:end] == to)
         latencies.append(None if len(on) == 0 else (start + int(on[0]) - onset) / rate)
     found = [x for x in latencies if x is not None]

@@ -56,3 +56,16 @@ def test_the_headroom_table():
     assert by["gaze_correctness"].baseline == pytest.approx(0.705)
     md = headroom_markdown(rows, "reactive_tuned", "ceiling")
     assert "| gaze_correctness | 0.705 | 0.905 | 0.500 [" in md
+
+
+def test_no_share_where_the_bound_is_not_better():
+    # The "bound" is worse than the baseline on inappropriate interventions: no headroom.
+    recs = (_records("reactive_tuned", [(0.7, 2), (0.72, 3), (0.69, 2)])
+            + _records("ceiling", [(0.9, 5), (0.92, 4), (0.89, 6)])
+            + _records("mmvap", [(0.8, 1), (0.82, 1), (0.79, 2)]))
+    rows = headroom(recs, ["reactive_tuned", "mmvap", "ceiling"], "reactive_tuned", "ceiling",
+                    metrics=("gaze_correctness", "inappropriate_rate"), n_boot=100)
+    by = {r.metric: r for r in rows}
+    assert by["gaze_correctness"].bound_better and by["gaze_correctness"].share is not None
+    assert not by["inappropriate_rate"].bound_better and by["inappropriate_rate"].share is None
+    assert "ceiling not better" in headroom_markdown(rows, "reactive_tuned", "ceiling")

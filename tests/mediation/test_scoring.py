@@ -169,7 +169,8 @@ def test_the_timeline_history_reaches_the_scorer():
 
 
 def test_a_gaze_that_never_left_the_new_holder_is_reported_apart():
-    # The gaze sits on B from the start: B's shift is unmoved, not a 0.5 s anticipation.
+    # The gaze sits on B from the start, through A's whole turn: B's shift is unmoved, not a
+    # 1 s anticipation.
     s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 1)]), frame_rate=RATE))
     assert (s.shifts, s.unmoved_shifts, s.moved_shifts) == (1, 1, 0)
     assert s.shift_latencies_s == [None]
@@ -179,6 +180,11 @@ def test_a_gaze_that_never_left_the_new_holder_is_reported_apart():
     s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 0), (2.6, 1)]), frame_rate=RATE))
     assert (s.unmoved_shifts, s.moved_shifts, s.quick_shifts) == (0, 1, 1)
     assert s.shift_latency_median_s == pytest.approx(-0.9)
+    # Arriving on B during A's turn, before the window opens (a gaze that reads the future
+    # well ahead), is a move too: it counts as arriving at the window's start.
+    s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 0), (1.0, 1)]), frame_rate=RATE))
+    assert (s.unmoved_shifts, s.moved_shifts, s.quick_shifts) == (0, 1, 1)
+    assert s.shift_latency_median_s == pytest.approx(-1.0)
     # Leaving B during the window and coming back is a move too.
     s = score_episode(EpisodeTimeline(SHIFT, gaze_of(160, [(0, 1), (2.8, 0), (3.6, 1)]),
                                       frame_rate=RATE))

@@ -215,7 +215,9 @@ class MediationTask:
             p.clock = lambda t: (lambda r, held: (r - episode.start_s, held))(*conv.clock_at(t))
             p.robot_audio = self._robot_voice
         hz = p.frame_hz
-        self._frames_done = np.floor((np.arange(self.n + 1) * self.dt) * hz + 1e-9).astype(np.int64)
+        # Python ints: every step does scalar arithmetic with them (numpy scalars cost more).
+        self._frames_done = np.floor((np.arange(self.n + 1) * self.dt) * hz
+                                     + 1e-9).astype(np.int64).tolist()
         icfg = InteractionConfig(frame_rate=hz)
         if p.offline and conv is None:
             self._stats = clip_stats(interaction_stats(p.rows[:, :2], icfg))
@@ -382,7 +384,7 @@ class MediationTask:
         """The perception frames completed by the step just counted (``step_index``), and the
         interaction statistics over them."""
         done = self._frames_done[self.step_index]
-        self.perception.advance(int(done), faces_in_view)
+        self.perception.advance(done, faces_in_view)
         if self._tracker is not None:  # raw rows here; clipped when observed
             rows, stats, update = self.perception.rows, self._stats, self._tracker.update
             stop = min(done, len(stats))
@@ -474,7 +476,7 @@ class MediationTask:
     def perceived(self) -> tuple[np.ndarray, np.ndarray]:
         """The observation's perception row (the "vap" block, maybe the perception's own row)
         and the interaction statistics (clipped) after ``step_index`` steps."""
-        done = int(self._frames_done[self.step_index])
+        done = self._frames_done[self.step_index]
         vap = self.perception.observe(done if done <= 0 else self._row(done - 1) + 1)
         stats = self._stats[min(done, len(self._stats)) - 1] if done > 0 else NEUTRAL_STATS
         if self._tracker is not None and done > 0:

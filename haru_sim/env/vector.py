@@ -250,7 +250,7 @@ class MediationVectorEnv(VectorEnv):
         task.reset(episode, truth, rng, sensed, gaze_target=_GROUP, n_steps=n)
         p = task.perception
         self._steps[i], self._k[i], self._start[i] = n, 0, start
-        self._put("_frames_done", i, task._frames_done)
+        self._put("_frames_done", i, np.asarray(task._frames_done, np.int64))
         self._put("_gaze", i, np.full(n, -1, np.int8))
         self._travel[i] = 0.0
         self._last_iv[i] = np.nan

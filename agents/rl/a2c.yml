@@ -17,7 +17,7 @@ haru_sim/Mediation-v0:
     reward_gaze: 1.0
     reward_gaze_baseline: 1.0
     reward_gaze_shift: 0.5
-    reward_false_shift: -0.5     # per false gaze shift: the shift bonus cannot be farmed by jitter
+    reward_false_shift: 0.0      # per false gaze shift; -0.5 froze PPO's gaze (validation 0.0 and 0.63)
     reward_appropriate: 2.0
     reward_inappropriate: -1.0
     reward_head_motion: -0.01

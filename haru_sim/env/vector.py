@@ -31,9 +31,9 @@ it, open and closed loop), with one difference, the motors:
   open loop, an intervention's start and its verdict (the perception rows, statistics and
   expected gaze are known at reset; a request while the robot speaks is ignored without
   it); closed loop, also each step's response rules (``begin_step``), the perception and
-  the statistics over the mapped rows (``perceive``, ``perceived``) and the reward's frame;
-  with ``reward_gaze_shift`` (its claimed transfers) the whole step. Episode ends (the
-  scores) and resets are per sub-environment too.
+  the statistics over the mapped rows (``perceive``, ``perceived``) and the reward's frame.
+  The reward's per-episode state (the transfers whose shift bonus is paid, whom the gaze was
+  on) is kept in arrays. Episode ends (the scores) and resets are per sub-environment too.
 - **Perception.** The offline modes (precomputed, oracle, va_only, calibrated); ``live`` (a
   model run frame by frame) is refused with a :class:`~haru_sim.errors.ConfigError`: use
   the single environment, or one per process.
@@ -69,9 +69,15 @@ from haru_sim.env.mediation_env import (
 )
 from haru_sim.env.perception import FACE_FPS, make_perception
 from haru_sim.env.physics import BatchedKinematicRobot, MediationPhysics
-from haru_sim.env.reward import RewardWeights, gaze_reward, head_motion_reward
+from haru_sim.env.reward import (
+    RewardWeights,
+    false_shift_reward,
+    gaze_reward,
+    head_motion_reward,
+    shift_reward,
+)
 from haru_sim.env.source import DialogueSource
-from haru_sim.env.task import OBSERVED_JOINTS, MediationTask, Sensed
+from haru_sim.env.task import OBSERVED_JOINTS, MediationTask
 from haru_sim.errors import ConfigError
 from haru_sim.mediation.contract import (
     ACTION_NVEC,
@@ -181,6 +187,11 @@ class MediationVectorEnv(VectorEnv):
         self._expected = np.zeros((n, 1, 2), bool)
         self._baseline = np.zeros((n, 2))
         self._weights = RewardWeights.of(cfg)
+        self._previous = np.full(n, -1, np.int64)  # whom the gaze was on (the arrival terms)
+        self._shift_index = np.full((n, 1), -1, np.int64)
+        self._shift_target = np.full((n, 1), -1, np.int64)
+        self._claimed = np.zeros((n, 1), bool)  # per transfer: its shift bonus paid
+        self._false_arrival = np.zeros((n, 1, 2), bool)
         self._frames_done = np.zeros((n, 2), np.int64)
         self._face_drop = np.zeros((n, 1, 2), bool)
         self._snr = np.zeros(n, np.float32)
@@ -199,10 +210,7 @@ class MediationVectorEnv(VectorEnv):
         self._dialogue_ids = np.empty(n, object)
         self._envs = np.arange(n)
         self._closed = cfg.closed_loop
-        # The shift term remembers the episode's claimed floor transfers: with it every step
-        # goes through the task.
-        self._path = ("task" if self._weights.gaze_shift != 0 else
-                      "closed" if self._closed else "open")
+        self._path = "closed" if self._closed else "open"
         self._obs = self._empty_obs()
 
     def _perception(self):
@@ -267,8 +275,18 @@ class MediationVectorEnv(VectorEnv):
         if self._path == "open":  # the observation's rows, known at reset (index 0: nothing yet)
             self._put("_vap", i, np.concatenate([NEUTRAL_VAP_ROW[None], p.rows]))
             self._put("_stats", i, np.concatenate([NEUTRAL_STATS[None], task._stats]))
-        self._put("_expected", i, task.reward.ref.expected)  # closed loop: the recording's
-        self._baseline[i] = task.reward.ref.baseline
+        ref = task.reward.ref  # the reward's arrays (closed loop: the recording's)
+        self._put("_expected", i, ref.expected)
+        self._baseline[i] = ref.baseline
+        self._previous[i] = -1
+        if self._weights.gaze_shift:
+            self._put("_shift_index", i, ref.shift_index)
+            self._put("_shift_target", i, ref.shift_target)
+            claimed = np.zeros(int(ref.shift_index.max(initial=-1)) + 2, bool)
+            self._put("_claimed", i, claimed)
+            self._claimed[i] = False
+        if self._weights.false_shift:
+            self._put("_false_arrival", i, ref.false_arrival)
         self._write_obs(i, task.observation_blocks())
         return {"time": 0.0, "dialogue_id": d.id, "start_s": start,
                 "looked_at": sensed.looked_at, "robot_speaking": False, "truth": truth}
@@ -291,14 +309,12 @@ class MediationVectorEnv(VectorEnv):
         live = ~reset_now
         gaze, goals, iv = self._parse(actions)
         k = self._k.copy()
-        rewards = np.zeros(n)
         terms = {t: np.zeros(n) for t in REWARD_TERMS}
         ignored = np.zeros(n, bool)
         # Which parts go through each sub-environment's task (module docstring): open loop
         # only an intervention's start and its verdict; closed loop also the response rules
-        # and the perception; with the shift term the whole step.
+        # and the perception.
         path = self._path
-        slow = live.copy() if path == "task" else np.zeros(n, bool)
         closed = live if path == "closed" else np.zeros(n, bool)
         pose = np.minimum(k, self._n_poses - 1)
         own: dict[int, dict[str, float]] = {}  # per env, the terms its task priced this step
@@ -307,7 +323,7 @@ class MediationVectorEnv(VectorEnv):
             ignored = live & (iv > 0) & speaking  # a request while the robot speaks
             for i in np.flatnonzero(live & (iv > 0) & ~speaking):
                 self._start_intervention(int(i), int(k[i]), int(iv[i]), own)
-        for i in np.flatnonzero(slow | closed):
+        for i in np.flatnonzero(closed):
             task = self.tasks[i]
             ignored[i] = task.begin_step(int(gaze[i]), int(iv[i]))
             own[int(i)] = task._terms
@@ -323,7 +339,6 @@ class MediationVectorEnv(VectorEnv):
         self._target = gaze.copy()  # the commanded target (-1 in joint mode)
         faces = self._faces[self._envs, pose]
         looked, in_view, travel, joints = self.robots.step(gaze, goals, faces, dt)
-        before = self._travel.copy()
         self._travel[live] += travel[live]
         self._gaze[live, k[live]] = looked[live]
         k1 = k + 1
@@ -332,47 +347,33 @@ class MediationVectorEnv(VectorEnv):
         t_now = k1 * dt
         self._fast_obs(t_now, looked, in_view, joints)
         finals: dict[int, dict[str, Any]] = {}  # the final info keys of the episodes ending
-        for i in np.flatnonzero(slow):
+        frames = k.copy()  # the ground-truth frame each gaze reward reads
+        vap, inter = self._block("vap"), self._block("interaction")
+        for i in np.flatnonzero(closed):  # the task's end of step, but the reward
             task = self.tasks[i]
-            task._head_travel = before[i]
-            out = task.end_step(Sensed(int(looked[i]), (bool(in_view[i, 0]),
-                                                        bool(in_view[i, 1])),
-                                       float(travel[i]), joints[i]))
-            rewards[i] = out.reward
-            for t in REWARD_TERMS:
-                terms[t][i] = out.terms[t]
-            self._write_obs(int(i), task.observation_blocks())
-            self._speaking_until[i] = task._speaking_until
-            if out.truncated:
-                finals[int(i)] = {k: v for k, v in out.info.items() if k not in STEP_INFO_KEYS}
-        if path != "task":
-            frames = k.copy()  # the ground-truth frame each gaze reward reads
-            vap, inter = self._block("vap"), self._block("interaction")
-            for i in np.flatnonzero(closed):  # the task's end of step, but the reward
-                task = self.tasks[i]
-                task._gaze[k[i]] = looked[i]
-                task._head_travel = self._travel[i]
-                task.step_index = int(k1[i])
-                task.perceive((bool(in_view[i, 0]), bool(in_view[i, 1])))
-                vap[i], inter[i, :_N_STATS] = task.perceived()
-                frames[i] = task.reward_frame(int(k[i]))
-            self._fast_rewards(live, frames, looked, travel, terms)
-            due = live & ((k1 >= self._settle_at) | (truncated & self._pending))
-            for i in np.flatnonzero(due):
-                self._settle(int(i), int(k1[i]), own)
-            for i, priced in own.items():
-                for t in ("appropriate", "inappropriate"):
-                    terms[t][i] = priced[t]
-            rewards = np.zeros(n)  # the single env sums its terms in REWARD_TERMS order
-            for t in REWARD_TERMS:
-                rewards = rewards + terms[t]
-            for i in np.flatnonzero(truncated):
-                task = self.tasks[i]
-                task._gaze[:] = self._gaze[i, :self._steps[i]]
-                task._head_travel = float(self._travel[i])
-                task.step_index = int(self._steps[i])
-                finals[int(i)] = task.final_info()
-        infos = self._step_infos(live, slow | closed, terms, t_now, looked, ignored)
+            task._gaze[k[i]] = looked[i]
+            task._head_travel = self._travel[i]
+            task.step_index = int(k1[i])
+            task.perceive((bool(in_view[i, 0]), bool(in_view[i, 1])))
+            vap[i], inter[i, :_N_STATS] = task.perceived()
+            frames[i] = task.reward_frame(int(k[i]))
+        self._fast_rewards(live, frames, looked, travel, terms)
+        due = live & ((k1 >= self._settle_at) | (truncated & self._pending))
+        for i in np.flatnonzero(due):
+            self._settle(int(i), int(k1[i]), own)
+        for i, priced in own.items():
+            for t in ("appropriate", "inappropriate"):
+                terms[t][i] = priced[t]
+        rewards = np.zeros(n)  # the single env sums its terms in REWARD_TERMS order
+        for t in REWARD_TERMS:
+            rewards = rewards + terms[t]
+        for i in np.flatnonzero(truncated):
+            task = self.tasks[i]
+            task._gaze[:] = self._gaze[i, :self._steps[i]]
+            task._head_travel = float(self._travel[i])
+            task.step_index = int(self._steps[i])
+            finals[int(i)] = task.final_info()
+        infos = self._step_infos(live, closed, terms, t_now, looked, ignored)
         terminated = np.zeros(n, bool)
         obs = self._copy_obs()
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -418,13 +419,28 @@ class MediationVectorEnv(VectorEnv):
         iv = np.where(a[:, m] <= 0, 0, np.where(a[:, m + 1] < 0, 1, 2))
         return np.full(n, -1, np.int64), goals, iv
 
-    def _fast_rewards(self, live, k, looked, travel, terms) -> None:
-        """The gaze and head-motion terms of the vectorised path (open loop the expected gaze
-        of frame ``k``), priced by the single env's functions (:mod:`haru_sim.env.reward`)."""
+    def _fast_rewards(self, live, frames, looked, travel, terms) -> None:
+        """The ``gaze`` and ``head_motion`` terms (``EpisodeReward.step`` for every
+        sub-environment at once, by the same functions of :mod:`haru_sim.env.reward`): the
+        tracking credit at ground-truth frame ``frames``, the shift bonus (each transfer paid
+        once) and the false-shift cost for a gaze that has just arrived on someone."""
         rows = np.flatnonzero(live)
-        terms["gaze"][rows] = gaze_reward(looked[rows], self._expected[rows, k[rows]],
-                                          self._baseline[rows], self._weights, self.dt)
-        terms["head_motion"][rows] = head_motion_reward(travel[rows], self._weights)
+        w, f, on = self._weights, frames[rows], looked[rows]
+        gaze = gaze_reward(on, self._expected[rows, f], self._baseline[rows], w, self.dt)
+        arrived = np.where(on != self._previous[rows], on, -1)
+        self._previous[rows] = on
+        if w.gaze_shift:
+            k = self._shift_index[rows, f]
+            unclaimed = (k >= 0) & ~self._claimed[rows, np.maximum(k, 0)]
+            bonus = np.where((arrived >= 0) & unclaimed,
+                             shift_reward(arrived, self._shift_target[rows, f], w), 0.0)
+            paid = bonus != 0
+            self._claimed[rows[paid], k[paid]] = True
+            gaze = gaze + bonus
+        if w.false_shift:
+            gaze = gaze + false_shift_reward(arrived, self._false_arrival[rows, f], w)
+        terms["gaze"][rows] = gaze
+        terms["head_motion"][rows] = head_motion_reward(travel[rows], w)
 
     def _start_intervention(self, i: int, k: int, intervention: int,
                             own: dict[int, dict[str, float]]) -> None:

@@ -113,7 +113,8 @@ def _compare(venv, singles, seed: int, steps: int, mode: str) -> int:
                                         "intervention_s": 0.5},
                                    {"action_mode": "joint", "perception": "oracle",
                                     "face_dropout": 0.3, "perception_latency_s": 0.1},
-                                   {"reward_gaze_shift": 0.5, "reward_gaze_baseline": 1.0}],
+                                   {"reward_gaze_shift": 0.5, "reward_gaze_baseline": 1.0,
+                                    "reward_false_shift": -0.5}],
                          ids=["default", "dict-discrete", "joint-oracle-degraded", "shift-reward"])
 def test_trajectories_equal_single_envs(tiny_corpus, tiny_annotations, response, extra):
     kw = _kw(tiny_corpus, tiny_annotations, response=response, **extra)

@@ -26,7 +26,7 @@ from haru_sim import configs
 from haru_sim.env.response import RESPONSE_MODES, ResponseConfig
 from haru_sim.errors import ConfigError
 from haru_sim.mediation.scoring import ScoringConfig
-from haru_sim.paths import ENVS_DIR, REPO_ROOT
+from haru_sim.paths import ASSETS_DIR, ENVS_DIR, REPO_ROOT
 
 PHYSICS_TIMESTEP = 0.002  # the MJCF's timestep; control and motor periods must be multiples
 PERCEPTION_MODES = ("precomputed", "live", "oracle", "va_only", "calibrated")
@@ -47,7 +47,7 @@ class EnvConfig:
     at reset), ``episode_seconds`` (None: the whole dialogue), ``swb_limit`` (how many
     Switchboard calls to read).
     Perception: ``perception`` mode, ``annotations`` folder (precomputed), ``model`` file
-    (live; va_only optional), ``calibration`` (calibrated: a point of assets/mmvap/calibrated
+    (live: default the shipped ``assets/mmvap/silero_prob_audio`` model; va_only optional), ``calibration`` (calibrated: a point of assets/mmvap/calibrated
     or a JSON file), ``torch_threads`` (live / va_only models: set
     ``torch.set_num_threads`` to this when not None; one thread is fastest for frame-at-a-time
     inference, and several threads on a busy machine stall), ``perception_latency_s``, ``audio_snr_db`` (None = clean),
@@ -208,7 +208,9 @@ class EnvConfig:
                               "assets/mmvap/calibrated, e.g. noxi_talknet, or a JSON file)",
                               field="calibration")
         if self.perception == "live" and self.model is None:
-            raise ConfigError("perception='live' needs model= (an MM-VAP model file)")
+            # The shipped audio model above Silero VAD: it hears real speech (see
+            # assets/mmvap/silero_prob_audio/README.md).
+            self.model = str(ASSETS_DIR / "mmvap" / "silero_prob_audio" / "model.pt")
         if self.perception == "precomputed" and self.annotations is None:
             raise ConfigError("perception='precomputed' needs annotations= (a folder written by "
                               "`haru-sim vap annotate`)")

@@ -245,3 +245,23 @@ def test_feature_cache_matches_the_live_front_end_and_training_resumes(tmp_path)
         assert torch.equal(p, q), name
     log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in log] == [1, 2, 3, 4, 5, 6]
+
+
+def test_probability_only_front_end_is_the_first_column_and_streams():
+    vad, _ = load_silero()
+    audio = torch.stack([speechy(1.5, 9), speechy(1.5, 10)])
+    with torch.no_grad():
+        every = SileroFrontEnd(vad)(audio)
+        prob = SileroFrontEnd(vad, features="probability")
+        off = prob(audio)
+        state, streamed = prob.init_state(2), []
+        for t in range(off.shape[1]):
+            y, state = prob.step(audio[:, t * HOP:(t + 1) * HOP], state)
+            streamed.append(y)
+    assert off.shape == (2, 75, 1) and torch.equal(off[..., 0], every[..., 0])
+    assert torch.allclose(torch.stack(streamed, 1), off, atol=1e-5)
+    model = MMVAP(MMVAPConfig.variant("audio", **TINY,
+                                      backbone={**SILERO, "silero_features": "probability"}))
+    assert model.audio_encoder.proj.in_features == 1
+    with pytest.raises(ConfigError, match="silero_features"):
+        MMVAPConfig.variant("audio", **TINY, backbone={**SILERO, "silero_features": "mel"})

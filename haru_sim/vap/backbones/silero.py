@@ -129,14 +129,17 @@ def load_silero(ref: str | None = "pkg:silero_vad") -> tuple[SileroVAD, str]:
 
 class SileroFrontEnd(nn.Module):
     """Causal 50 Hz per-speaker features from Silero VAD (see the module docstring):
-    ``forward(waveform (N, S)) -> (N, S // hop, 129)``, ``[probability, hidden (128)]``."""
+    ``forward(waveform (N, S)) -> (N, S // hop, 129)``, ``[probability, hidden (128)]``;
+    with ``features="probability"`` the probability alone, ``(N, S // hop, 1)``."""
 
     causal = True
-    dim = SILERO_FEATURES
 
-    def __init__(self, vad: SileroVAD, hop: int = 320):
+    def __init__(self, vad: SileroVAD, hop: int = 320, features: str = "all"):
         super().__init__()
-        self.vad, self.hop = vad, hop
+        if features not in ("all", "probability"):
+            raise ConfigError(f"Silero features {features!r}: choose 'all' or 'probability'")
+        self.vad, self.hop, self.features = vad, hop, features
+        self.dim = SILERO_FEATURES if features == "all" else 1
 
     @property
     def receptive_field_frames(self) -> None:
@@ -159,7 +162,7 @@ class SileroFrontEnd(nn.Module):
     def forward(self, waveform: Tensor) -> Tensor:
         waveform = waveform.float()
         n_frames = waveform.shape[1] // self.hop
-        feats = self.chunk_features(waveform)
+        feats = self.chunk_features(waveform)[..., : self.dim]
         return self._hold(feats, self.chunk_of_frame(n_frames))
 
     @staticmethod
@@ -177,12 +180,12 @@ class SileroFrontEnd(nn.Module):
         n = hop_samples.shape[0]
         if state["pending"] is None:
             state["pending"] = hop_samples.new_zeros(n, SILERO_CONTEXT)
-            state["last"] = hop_samples.new_zeros(n, SILERO_FEATURES)
+            state["last"] = hop_samples.new_zeros(n, self.dim)
         buf = torch.cat([state["pending"], hop_samples], 1)
         while buf.shape[1] >= SILERO_CONTEXT + SILERO_CHUNK:
             window = buf[:, : SILERO_CONTEXT + SILERO_CHUNK]
             prob, h, state["lstm"] = self.vad(window.unsqueeze(1), state["lstm"])
-            state["last"] = torch.cat([prob, h[:, 0]], -1)
+            state["last"] = torch.cat([prob, h[:, 0]], -1)[:, : self.dim]
             buf = buf[:, SILERO_CHUNK:]
         state["pending"] = buf
         return state["last"], state

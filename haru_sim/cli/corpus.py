@@ -135,6 +135,8 @@ def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str
         if key not in corpus.splits:
             raise ConfigError(f"unknown split {split!r}; {root} has {sorted(corpus.splits)}")
         sessions = corpus.splits[key]
+        if not sessions and key in corpus.info.get("omitted", {}):
+            raise ConfigError(omitted_split_message(corpus, key))
     todo = [s for s in sessions
             if force or not all((Path(root) / s / f"faces_{k}.npz").exists() for k in "AB")]
     if not todo:
@@ -145,6 +147,19 @@ def render_corpus_faces(root, *, size: int = 64, force: bool = False, split: str
                              progress=lambda: bar.update(1))
     print(f"rendered face streams ({size}x{size}, 25 fps) for {len(todo)} sessions in {root}")
     return len(todo)
+
+
+def omitted_split_message(corpus, split: str) -> str:
+    """Why ``split`` of a corpus written with ``--only-splits`` is empty, and the command that
+    writes it (the sessions already there are written again, the same bytes)."""
+    info = corpus.info
+    recipe = info.get("recipe") if isinstance(info.get("recipe"), dict) else {}
+    minutes = f"{recipe['minutes']:g}" if isinstance(recipe.get("minutes"), (int, float)) else "M"
+    fractions = ",".join(f"{f:g}" for f in recipe.get("fractions", ())) or "TRAIN,VAL,TEST"
+    return (f"{corpus.root}: the {split} split was left out when this corpus was synthesised "
+            f"(--only-splits); write the whole corpus with `haru-sim corpus synth --out "
+            f"{corpus.root} --minutes {minutes} --seed {info.get('seed', 0)} --splits "
+            f"{fractions}` (and the same timing and cue options, if any were given)")
 
 
 def _check_face_size(size: int, option: str) -> None:

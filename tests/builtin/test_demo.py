@@ -82,12 +82,23 @@ def test_only_the_test_split_is_synthesised_and_it_is_the_whole_corpus_test_spli
     assert part.sessions == test and part.splits == {"train": [], "validation": [], "test": test}
     manifest = json.loads((part.root / "manifest.json").read_text())
     assert manifest["omitted"] == {"validation": validation} and manifest["seed"] == 1
+    assert manifest["recipe"] == {"minutes": 1.2, "fractions": [0.0, 0.5, 0.5]}
+    # The split left out is not silently empty: the error says how to write it.
+    assert cli.main(["corpus", "faces", str(part.root), "--split", "validation"]) == 2
+    err = capsys.readouterr().err
+    assert "left out" in err and f"--out {part.root} --minutes 1.2 --seed 1 --splits 0,0.5,0.5" in err
     assert Corpus.open(part.root).splits["test"] == test
     assert sorted(p.name for p in part.root.iterdir()) == sorted(["manifest.json", *test])
     for s in test:  # the same sessions, byte for byte
         for name in ("meta.json", "audio.wav", "va.json", "words.json", "events.json",
                      "cues.npz"):
             assert (part.root / s / name).read_bytes() == (whole.root / s / name).read_bytes()
+    # Writing the whole corpus over it: the rest is added, the test sessions are the same.
+    full = synthesize_corpus(part.root, 1.2, seed=1, config=cfg, progress=False,
+                             fractions=fractions)
+    assert full.splits == whole.splits and "omitted" not in full.info
+    for s in whole.sessions:
+        assert (full.root / s / "audio.wav").read_bytes() == (whole.root / s / "audio.wav").read_bytes()
     for bad in (["train"], ["bogus"], []):  # no sessions / no such split / nothing asked
         with pytest.raises(ConfigError, match="only_splits"):
             synthesize_corpus(tmp_path / "bad", 1.2, seed=1, config=cfg, progress=False,

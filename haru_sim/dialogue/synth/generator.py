@@ -236,8 +236,10 @@ def synthesize_corpus(out_dir: str | Path, minutes: float, seed: int = 0,
             ids.append(sid)
     info: dict = {"source": "haru_sim synthetic"}
     if only_splits is not None:
+        # What a later run needs to write the rest: the sessions, and the recipe's size.
         info["omitted"] = {k: [s for s in v if s not in keep] for k, v in splits.items()
                            if not set(v) <= keep}
+        info["recipe"] = {"minutes": float(minutes), "fractions": [float(f) for f in fractions]}
     return Corpus.create(out, ids, seed=seed, fractions=fractions,
                          splits={k: [s for s in v if s in keep] for k, v in splits.items()},
                          **info)

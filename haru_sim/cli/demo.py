@@ -14,12 +14,18 @@ killed run resumes):
    from the face render table, which the first run on a machine renders into the user cache);
 3. run the shipped audio+face MM-VAP over them (what ``vap annotate --split test`` writes: the
    same function, one torch thread per process, the sessions shared by two processes);
-4. score the reactive silence baseline, the MM-VAP mediator and the oracle on the test split,
-   three seeds each (``evaluate``), and print the table with paired differences.
+4. score the agents of :data:`DEFAULT_AGENTS` on the test split (``evaluate``: 7 dialogues x
+   3 disjoint 60 s windows x 3 seeds, two worker processes; an episode with precomputed
+   perception reads its session without decompressing the face crops), and print the table
+   with differences paired against the tuned reactive baseline.
 
 Each step prints its wall time and its CPU time (user + system, of this process and of the
 worker processes it started): on a busy machine the CPU time is the fair measure, and on an
-idle two-core machine the wall time is about half of it (every step runs in two processes).
+idle two-core machine the wall time is about half of it (every step runs in two processes;
+the serial parts, imports and the tables, take a few seconds). Measured on a fresh clone with
+an empty user cache (six agents, 378 episodes): CPU 27 s synthesis, 27 s faces (18 s of it
+the one-off face render table), 23 s MM-VAP outputs, 167 s evaluation, 243 s in all, so
+about 2 min 10 s on an idle two-core machine.
 """
 
 from __future__ import annotations

@@ -312,6 +312,9 @@ class NpzFrames:
             raise AttributeError(name)
         return getattr(np.asarray(self), name)
 
+    def __reduce__(self):  # pickled as the file and the range (as the audio is), never the crops
+        return NpzFrames, (self.path, self._file_shape, self.dtype.str, self._start, self._stop)
+
     def __repr__(self) -> str:
         return f"NpzFrames({self.path}, shape={self.shape}, dtype={self.dtype})"
 

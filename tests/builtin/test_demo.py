@@ -138,8 +138,9 @@ def test_face_crops_are_decompressed_only_when_read(tmp_path):
     np.testing.assert_array_equal(lazy[::2, ::2], frames[::2, ::2])
     np.testing.assert_array_equal(lazy[r.faces[0].present], frames[present])
     assert (lazy == frames).all() and lazy.astype(int).sum() == frames.astype(int).sum()
-    np.testing.assert_array_equal(np.asarray(pickle.loads(pickle.dumps(w.faces[0].frames))),
-                                  frames[25:65])
+    pickled = pickle.dumps(w.faces[0].frames)  # the file and the range, not the crops
+    assert len(pickled) < 1000
+    np.testing.assert_array_equal(np.asarray(pickle.loads(pickled)), frames[25:65])
     # A file whose crops cannot be decompressed: a RecordingError naming it, when read.
     data = bytearray((tmp_path / "s" / "faces_A.npz").read_bytes())
     data[len(data) // 2: len(data) // 2 + 64] = bytes(64)

@@ -44,8 +44,9 @@ Audio encoders (50 Hz, ``(N, S) -> (N, S // 320, dim)``):
 ========================  ==================================  ===============================
 
 ``silero`` gives 129 values per frame (speech probability + LSTM state; ``silero_features:
-probability``: the probability alone) of a network trained on real speech; it is the front-end of the shipped ``assets/mmvap/silero_audio`` model, the default
-of live perception (see ``silero`` and ``feature_cache``).
+probability``: the probability alone) of a network trained on real speech. It is the front-end
+of the shipped ``assets/mmvap/silero_prob_audio`` model (the default of live perception) and
+``assets/mmvap/silero_audio`` (see ``silero``, ``feature_cache`` and ``real_speech``).
 
 Face encoders (face rate, ``(N, T_face, H, W) -> (N, T_face, dim)``): ``talknet_visual``
 (TalkNet checkpoints; crops resized to 112 x 112) and ``r3d_18`` (torchvision's

@@ -290,7 +290,9 @@ class NpzFrames:
 
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         a = self._whole()[self._start:self._stop]
-        return a if dtype is None else a.astype(dtype, copy=False)
+        if dtype is not None:
+            return a.astype(dtype, copy=bool(copy))
+        return a.copy() if copy else a
 
     def __getitem__(self, key):
         if isinstance(key, slice) and key.step in (None, 1):

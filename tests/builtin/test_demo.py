@@ -138,6 +138,9 @@ def test_face_crops_are_decompressed_only_when_read(tmp_path):
     np.testing.assert_array_equal(lazy[::2, ::2], frames[::2, ::2])
     np.testing.assert_array_equal(lazy[r.faces[0].present], frames[present])
     assert (lazy == frames).all() and lazy.astype(int).sum() == frames.astype(int).sum()
+    mine = np.array(lazy[:10], copy=True)  # a copy is the caller's own
+    mine[:] = 0
+    np.testing.assert_array_equal(lazy[:10], frames[:10])
     pickled = pickle.dumps(w.faces[0].frames)  # the file and the range, not the crops
     assert len(pickled) < 1000
     np.testing.assert_array_equal(np.asarray(pickle.loads(pickled)), frames[25:65])

@@ -265,3 +265,15 @@ def test_probability_only_front_end_is_the_first_column_and_streams():
     assert model.audio_encoder.proj.in_features == 1
     with pytest.raises(ConfigError, match="silero_features"):
         MMVAPConfig.variant("audio", **TINY, backbone={**SILERO, "silero_features": "mel"})
+
+
+def test_shipped_silero_recipes_parse():
+    from pathlib import Path
+
+    root = Path(__file__).parents[2] / "assets" / "mmvap" / "recipes"
+    for name, features in (("silero_audio", "all"), ("silero_prob_audio", "probability")):
+        recipe = FrontEndRecipe.from_yaml(root / f"{name}.yaml")
+        backbone = recipe.train.model_config().backbone
+        assert backbone["audio"] == "silero" and recipe.renditions == 4
+        assert backbone.get("silero_features", "all") == features
+        assert recipe.channel_augment.telephone_p > 0 and recipe.channel_augment.noise_p > 0

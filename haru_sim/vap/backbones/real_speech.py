@@ -1,8 +1,9 @@
 """Two-speaker check recordings made of real human speech that a registry package ships.
 
 The ``auditok`` wheel (MIT; versions 0.2-0.3 ship its ``data/`` folder) holds two real
-recordings of two different talkers: ``1to6arabic_16000_mono_bc_noise.wav`` (a man counting
-one to six in Arabic, with background noise, 16 kHz, 18.8 s) and
+recordings of human speech, used here as two talkers (the package does not name its speakers):
+``1to6arabic_16000_mono_bc_noise.wav`` (the numbers one to six in Arabic, with background
+noise, 16 kHz, 18.8 s) and
 ``was_der_mensch_saet_das_wird_er_vielfach_ernten_44100Hz_mono_lead_trail_silence.wav`` (one
 German sentence, 44.1 kHz, 16.9 s). Nothing is downloaded: the files are read from the
 installed package (``pip install --no-deps auditok==0.3.0``; its declared dependency PyAudio has

@@ -234,7 +234,7 @@ def build_specs(agents: Sequence[str], dialogues: Sequence[str], seeds: Sequence
                         split=split, env_overrides=dict(overrides or {}),
                         agent_params=dict(agent_params or {}), tag=tag, start_s=w)
             for a in agents for d in dialogues
-            for w in ((windows or {}).get(d) or [None]) for s in seeds]
+            for w in ([None] if windows is None else windows.get(d, [None])) for s in seeds]
 
 
 def select_dialogues(dialogues: Sequence[str] | None, max_dialogues: int | None, *,
@@ -291,13 +291,15 @@ def evaluate(agents: Sequence[str], preset: str = "default", corpus: str | None 
     out = Path(out_dir)
     plan = plan_windows(dialogues, windows, preset=preset, corpus=corpus, split=split,
                         overrides=overrides, max_windows=max_windows)
+    short = [d for d in dialogues if not plan.get(d, [None])]
     specs = resolver.all(build_specs(agents, dialogues, seeds, preset=preset, corpus=corpus,
                                      split=split, overrides=overrides, windows=plan))
     records = run_specs(specs, out / RESULTS, workers=workers, progress=progress,
                         episode_fn=episode_fn, desc="evaluate", engine=engine)
     rows = summarize(records, names, baseline=baseline, n_boot=n_boot)
     meta = {"preset": preset, "corpus": corpus, "split": split, "seeds": list(seeds),
-            "agents": names, "dialogues": len(dialogues), "windows": windows,
+            "agents": names, "dialogues": len(dialogues) - len(short), "windows": windows,
+            "left_out_shorter_than_a_window": short,
             "episodes_per_agent": len(specs) // len(names), "overrides": overrides or {},
             "baseline": baseline,
             "response": sorted({str(r.get("response", "open_loop")) for r in records})}

@@ -57,8 +57,8 @@ def plan_windows(dialogues: Sequence[str], mode: str = "disjoint", *, preset: st
                  overrides: Mapping[str, Any] | None = None,
                  max_windows: int | None = None) -> Windows:
     """The windows each dialogue plays (see the module docstring). A dialogue shorter than one
-    window raises :class:`~haru_sim.errors.ConfigError` naming it (the environment would); one
-    that cannot be read gets one window, whose episodes then fail by name."""
+    window gets none (it is left out; a :class:`~haru_sim.errors.ConfigError` when that leaves
+    nothing); one that cannot be read gets one window, whose episodes then fail by name."""
     check_mode(mode)
     if max_windows is not None and (not isinstance(max_windows, int) or max_windows < 1):
         raise ConfigError(f"max_windows must be a positive integer, got {max_windows!r}",
@@ -87,12 +87,12 @@ def plan_windows(dialogues: Sequence[str], mode: str = "disjoint", *, preset: st
                 out[d] = [0.0]
                 continue
             starts = window_starts(duration, episode_s, dt)
-            if not starts:
-                raise ConfigError(f"dialogue {d!r} ({duration:.2f} s) is shorter than "
-                                  f"episode_seconds={episode_s:g}; choose a shorter "
-                                  "episode_seconds, or null for whole dialogues",
-                                  field="episode_seconds")
+            # A dialogue shorter than one window has none: it is left out (evaluate lists it).
             out[d] = list(starts[:max_windows] if max_windows is not None else starts)
+        if not any(out.values()):
+            raise ConfigError(f"every dialogue is shorter than episode_seconds={episode_s:g}; "
+                              "choose a shorter episode_seconds, or null for whole dialogues",
+                              field="episode_seconds")
         return out
     finally:
         env.close()

@@ -24,11 +24,13 @@ def test_plan_windows_and_specs(corpus3):
     assert plan == {d: [0.0, 5.0, 10.0, 15.0] for d in c["ids"]}  # 20 s dialogues, 5 s windows
     assert plan_windows(c["ids"], "disjoint", max_windows=2, **kw)["tiny-0"] == [0.0, 5.0]
     assert plan_windows(c["ids"], "drawn", **kw) == {d: [None] for d in c["ids"]}
-    specs = build_specs(["reactive"], c["ids"][:1], [0, 1], windows={"tiny-0": [0.0, 5.0]})
-    assert [(s.start_s, s.seed) for s in specs] == [(0.0, 0), (0.0, 1), (5.0, 0), (5.0, 1)]
+    specs = build_specs(["reactive"], c["ids"][:2], [0, 1],
+                        windows={"tiny-0": [0.0, 5.0], "tiny-1": []})  # tiny-1: too short
+    assert [(s.dialogue_id, s.start_s, s.seed) for s in specs] == [
+        ("tiny-0", 0.0, 0), ("tiny-0", 0.0, 1), ("tiny-0", 5.0, 0), ("tiny-0", 5.0, 1)]
     with pytest.raises(ConfigError, match="windows='sliding'"):
         plan_windows(c["ids"], "sliding", **kw)
-    with pytest.raises(ConfigError, match="shorter than episode_seconds=30"):
+    with pytest.raises(ConfigError, match="every dialogue is shorter than episode_seconds=30"):
         plan_windows(c["ids"], "disjoint", corpus=c["root"], split="train",
                      overrides={**c["overrides"], "episode_seconds": 30.0})
 

@@ -112,7 +112,8 @@ def bench_resume(preset: str, timesteps: int, tmp: Path) -> tuple[float, float, 
     r = train_rl("ppo", preset=preset, timesteps=timesteps, seed=0, out_dir=out, n_envs=1,
                  overrides={"n_steps": 512}, resume=False, checkpoint_freq=0, eval_freq=0)
     ckpt, _ = resumable_checkpoint(out)
-    venv = make_vec_env(r.config["env_kwargs"], 1, 0)
+    venv = make_vec_env(r.config["env_kwargs"], 1, 0, frame_stack=r.config["frame_stack"],
+                        action_repeat=r.config["action_repeat"])
     try:
         model = algo_class("ppo").load(ckpt, env=venv, device="cpu")
         t0 = time.perf_counter()

@@ -19,7 +19,7 @@ back to ``[gaze, intervention]`` with :func:`~haru_sim.mediation.contract.decode
 agent preset names it::
 
     policy: rl
-    params: {path: agents/rl/ppo_default/model.zip, algo: ppo}
+    params: {path: agents/rl/ppo_mediation/seed_0/model.zip, algo: ppo}
 """
 
 from __future__ import annotations

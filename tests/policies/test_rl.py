@@ -13,7 +13,8 @@ from haru_sim.mediation.contract import OBS_BLOCKS, OBS_COLUMNS, as_obs_dict, en
 from haru_sim.paths import AGENTS_DIR
 from haru_sim.policies import LearnedPolicy, learned, load_agent, make_policy, policy_entry
 
-SHIPPED = AGENTS_DIR / "rl" / "ppo_default" / "model.zip"
+# The earlier PPO (Discrete(9)), saved before models recorded their observation columns.
+LEGACY = AGENTS_DIR / "rl" / "ppo_default" / "model.zip"
 
 
 def _observations(n: int = 50, seed: int = 0) -> list[np.ndarray]:
@@ -25,11 +26,30 @@ def _observations(n: int = 50, seed: int = 0) -> list[np.ndarray]:
 
 
 def test_shipped_ppo_preset_loads_and_acts():
+    """agents/ppo.yaml: the PPO trained on the recorded 31 columns, 4 stacked decisions, one
+    decision every 4 steps, factorised actions."""
     preset = load_agent("ppo")
     assert preset.policy == "rl" and preset.params["algo"] == "ppo"
+    assert "ppo_mediation" in preset.params["path"]
     assert policy_entry("rl").cls is LearnedPolicy
     pol = preset.build()
     assert isinstance(pol, LearnedPolicy) and pol.name == "ppo" and pol.config.model_hash
+    assert not pol._discrete and pol.columns == OBS_COLUMNS
+    assert (pol.frame_stack, pol.action_repeat) == (4, 4)
+    runs = []
+    for as_dict in (False, True):  # the Dict observation acts as the flat one
+        pol.reset(0)
+        runs.append(np.array([pol.act(as_obs_dict(o) if as_dict else o, {})
+                              for o in _observations(40)]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert runs[0].shape == (40, 2) and runs[0].min() >= 0 and runs[0].max() <= 2
+    assert (runs[0][1:4] == runs[0][0]).all()  # the first decision held for 4 steps
+
+
+def test_legacy_discrete_ppo_loads_and_acts():
+    """agents/rl/ppo_default: saved before models recorded their columns, Discrete(9)."""
+    pol = make_policy("rl", path=str(LEGACY))
+    assert isinstance(pol, LearnedPolicy) and pol.config.model_hash
     assert pol._discrete  # trained on Discrete(9)
     pol.reset(0)
     acts = []
@@ -53,9 +73,9 @@ def test_learned_policy_errors(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         make_policy("rl", path="/nonexistent/model.zip")
     with pytest.raises(ConfigError, match="algo must be one of"):
-        make_policy("rl", path=str(SHIPPED), algo="sac")
+        make_policy("rl", path=str(LEGACY), algo="sac")
     with pytest.raises(ConfigError, match="unknown parameter"):
-        make_policy("rl", path=str(SHIPPED), model_hash="x")  # computed, not a parameter
+        make_policy("rl", path=str(LEGACY), model_hash="x")  # computed, not a parameter
     bad = tmp_path / "broken.zip"
     bad.write_bytes(b"not a zip file")
     with pytest.raises(ConfigError, match="not a loadable PPO model"):
@@ -74,7 +94,7 @@ def test_learned_policy_refuses_other_spaces(tmp_path):
 
 
 def test_shipped_ppo_reads_the_legacy_columns_by_name():
-    pol = load_agent("ppo").build()
+    pol = make_policy("rl", path=str(LEGACY))
     # Saved before models recorded their columns: the frozen 30-column layout.
     assert pol.columns == learned.LEGACY_OBS_COLUMNS and pol.frame_stack == 1
     assert all(c in learned.OBS_COLUMNS for c in pol.columns)
@@ -94,7 +114,7 @@ def test_shipped_ppo_keeps_acting_when_the_vap_block_gains_a_column(monkeypatch)
     by_name = [dict(zip(OBS_COLUMNS, o, strict=True)) for o in _observations(30)]
     wider = (*legacy[:8], "p_silence", *legacy[8:])  # the vap block gains a column
     _fake_contract(monkeypatch, wider)
-    pol = learned.LearnedPolicy(learned.LearnedConfig(path=str(SHIPPED)))
+    pol = learned.LearnedPolicy(learned.LearnedConfig(path=str(LEGACY)))
     rng = np.random.default_rng(1)
     for row in by_name:
         old = np.array([row[c] for c in legacy], np.float32)
@@ -106,7 +126,7 @@ def test_shipped_ppo_keeps_acting_when_the_vap_block_gains_a_column(monkeypatch)
 def test_a_column_the_contract_lost_is_named(monkeypatch):
     _fake_contract(monkeypatch, [c for c in learned.LEGACY_OBS_COLUMNS if c != "p_bc_B"])
     with pytest.raises(ConfigError, match=r"column\(s\) \['p_bc_B'\]"):
-        learned.LearnedPolicy(learned.LearnedConfig(path=str(SHIPPED)))
+        learned.LearnedPolicy(learned.LearnedConfig(path=str(LEGACY)))
 
 
 def test_recorded_columns_and_frame_stack_are_read_by_name(tmp_path):

@@ -13,6 +13,7 @@ import torch
 
 from haru_sim.errors import ConfigError
 from haru_sim.evaluation.engine import LocalEngine, get_engine, ray_available
+from haru_sim.mediation.contract import OBS_SIZE
 from haru_sim.policies import LearnedPolicy, make_policy
 from haru_sim.training import (
     MONITOR_KEYS,
@@ -139,7 +140,9 @@ def test_ppo_trains_loads_acts_and_is_scored(corpus, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "| metric | reactive | mmvap | mmvap - reactive | ppo | ppo - reactive |" in printed
     recs = [json.loads(x) for x in (ev / "results.jsonl").read_text().splitlines()]
-    assert sorted(x["agent"] for x in recs) == ["mmvap", "ppo", "reactive"]
+    agents = [x["agent"] for x in recs]  # the same episodes (windows) for every agent
+    assert sorted(set(agents)) == ["mmvap", "ppo", "reactive"]
+    assert agents.count("ppo") == agents.count("reactive") == agents.count("mmvap") >= 1
     ppo = next(x for x in recs if x["agent"] == "ppo")
     assert ppo["scores"]["duration_s"] == pytest.approx(5.0) and ppo["steps"] == 100
     assert (ev / "agents" / "ppo.yaml").is_file() and (ev / "summary.md").is_file()
@@ -320,7 +323,7 @@ def test_dqn_discrete_via_cli(corpus, tmp_path, capsys):
     assert (out / "checkpoints" / "rl_model_replay_buffer_300_steps.pkl").is_file()
     pol = make_policy("rl", path=str(out / "model.zip"), algo="dqn")
     assert pol._discrete
-    obs = np.zeros(30, np.float32)
+    obs = np.zeros(OBS_SIZE, np.float32)
     a = pol.act(obs, {})
     assert a.shape == (2,) and 0 <= a[0] <= 2 and 0 <= a[1] <= 2
 
@@ -329,7 +332,7 @@ def test_a2c_runs(corpus, tmp_path):
     r = train_rl("a2c", timesteps=160, seed=0, out_dir=tmp_path / "a2c", n_envs=1,
                  overrides=_overrides(corpus), checkpoint_freq=0, eval_freq=0)
     assert r.num_timesteps == 160
-    assert make_policy("rl", path=str(r.model_path), algo="a2c").act(np.zeros(30), {}).shape == (2,)
+    assert make_policy("rl", path=str(r.model_path), algo="a2c").act(np.zeros(OBS_SIZE), {}).shape == (2,)
 
 
 # --- engines ------------------------------------------------------------------------------

@@ -135,7 +135,8 @@ class HeadroomRow:
     high: float | None
     baseline: float | None  # the baseline's value
     bound: float | None  # the bound's value
-    #: False where the bound is no better than the baseline: no headroom, no share
+    #: False where the bound is not shown better than the baseline (paired interval clear of
+    #: zero): no headroom, no share
     bound_better: bool = True
 
 
@@ -149,13 +150,11 @@ def headroom(records: Sequence[dict], agents: Sequence[str], baseline: str, boun
         base, top = per_dialogue(records, baseline, metric), per_dialogue(records, bound, metric)
         base_v = _value(base, ratio)
         top_v = _value(top, ratio)
-        up = metric_spec(metric).higher_is_better
-        better = (base_v is not None and top_v is not None and up is not None
-                  and (top_v - base_v) * (1 if up else -1) > 0)
+        better = _bound_shown_better(metric, ratio, base, top, n_boot=n_boot, seed=seed)
         for agent in agents:
             if agent in (baseline, bound):
                 continue
-            if not better:  # a "bound" that is not above the baseline leaves no headroom
+            if not better:  # a "bound" not shown above the baseline leaves no headroom
                 rows.append(HeadroomRow(agent, metric, 0, None, None, None, base_v, top_v,
                                         bound_better=False))
                 continue
@@ -165,6 +164,22 @@ def headroom(records: Sequence[dict], agents: Sequence[str], baseline: str, boun
             rows.append(HeadroomRow(agent, metric, est.n, est.value, est.low, est.high,
                                     base_v, top_v))
     return rows
+
+
+def _bound_shown_better(metric: str, ratio: bool, base: dict[str, Any], top: dict[str, Any], *,
+                        n_boot: int, seed: int) -> bool:
+    """Whether the bound beats the baseline on ``metric`` with its paired 95 % interval clear
+    of zero. A "bound" only as good as the baseline within noise (e.g. the ceiling's
+    interventions closed loop, where the people's answers re-time the conversation) would make
+    every share a ratio of noise, so it gets none."""
+    up = metric_spec(metric).higher_is_better
+    if up is None:
+        return False
+    diff = (paired_ratio_difference(top, base, n_boot=n_boot, seed=seed) if ratio
+            else paired_difference(top, base, n_boot=n_boot, seed=seed))
+    if diff.value is None or diff.low is None or diff.high is None:
+        return False
+    return diff.low > 0 if up else diff.high < 0
 
 
 def _value(vals: dict[str, Any], ratio: bool) -> float | None:
@@ -191,14 +206,13 @@ def headroom_markdown(rows: Sequence[HeadroomRow], baseline: str, bound: str,
         for a in agents:
             r = cell.get((a, m))
             cells.append("-" if r is None else (_ci(r.share, r.low, r.high) if r.bound_better
-                                                else f"{bound} not better"))
+                                                else f"{bound} not shown better"))
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"Share of the {baseline}-to-{bound} headroom, (agent - {baseline}) / "
               f"({bound} - {baseline}), per metric (1: as good as {bound}; 0: no better than "
               f"{baseline}; negative: worse), with 95 % cluster bootstrap intervals over "
-              "dialogues; ratios pooled. Where the two columns of values are close the share "
-              f"is noise; where {bound} is no better than {baseline} there is no headroom "
-              "and no share."]
+              f"dialogues; ratios pooled. Where {bound} is not shown better than {baseline} "
+              "(their paired 95 % interval includes zero) there is no headroom and no share."]
     return "\n".join(lines) + "\n"
 
 

@@ -68,4 +68,18 @@ def test_no_share_where_the_bound_is_not_better():
     by = {r.metric: r for r in rows}
     assert by["gaze_correctness"].bound_better and by["gaze_correctness"].share is not None
     assert not by["inappropriate_rate"].bound_better and by["inappropriate_rate"].share is None
-    assert "ceiling not better" in headroom_markdown(rows, "reactive_tuned", "ceiling")
+    md = headroom_markdown(rows, "reactive_tuned", "ceiling")
+    assert "ceiling not shown better" in md
+    assert "Where ceiling is not shown better than reactive_tuned" in md
+
+
+def test_no_share_where_the_bound_is_better_only_within_noise():
+    # The ceiling's mean is a hair above the baseline's, with dialogues going both ways: the
+    # paired interval includes zero, so a share would be a ratio of noise.
+    recs = (_records("reactive_tuned", [(0.70, 6), (0.74, 5), (0.69, 7), (0.73, 6)])
+            + _records("ceiling", [(0.72, 6), (0.72, 5), (0.71, 7), (0.72, 6)])
+            + _records("mmvap", [(0.8, 3), (0.82, 3), (0.79, 4), (0.81, 3)]))
+    rows = headroom(recs, ["reactive_tuned", "mmvap", "ceiling"], "reactive_tuned", "ceiling",
+                    metrics=("gaze_correctness",), n_boot=200)
+    assert rows[0].bound > rows[0].baseline
+    assert not rows[0].bound_better and rows[0].share is None

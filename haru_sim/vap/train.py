@@ -209,6 +209,33 @@ def _atomic_save(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def resume_state(ckpt_path: Path, trajectory: dict, model: torch.nn.Module,
+                 optimizer: torch.optim.Optimizer, aug_gen: torch.Generator,
+                 log_path: Path) -> int:
+    """Restore a killed run from ``ckpt_path`` (weights, optimiser, RNG states) and return the
+    steps it had done; 0 for a fresh run. A checkpoint of another run (its ``trajectory``, the
+    recipe without the run-length keys, differs) or an unreadable one is a ConfigError naming
+    the file; log lines after the checkpoint are dropped, as those steps are redone."""
+    if not ckpt_path.exists():
+        if log_path.exists():
+            log_path.unlink()  # a log without a checkpoint belongs to no step we can resume
+        return 0
+    try:
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a checkpoint from elsewhere, or damaged
+        raise ConfigError(f"{ckpt_path}: cannot read the training checkpoint ({exc})") from exc
+    if state.get("trajectory") != trajectory:
+        raise ConfigError(f"{ckpt_path}: checkpoint of a different training run (config "
+                          "differs); use a new output folder")
+    model.load_state_dict(state["model"])
+    optimizer.load_state_dict(state["optimizer"])
+    torch.set_rng_state(state["torch_rng"])
+    aug_gen.set_state(state["augment_rng"])
+    done = int(state["step"])
+    _trim_log(log_path, done)
+    return done
+
+
 def _trim_log(path: Path, done: int) -> None:
     """Keep the log lines of steps ``<= done`` (later ones were lost with the kill)."""
     if not path.exists():
@@ -272,23 +299,7 @@ def _train(cfg: TrainConfig, data: str | Path | Sequence[Dialogue],
                                                 .generate_state(1)[0]))
     # What a checkpoint must agree on to be resumed: the recipe and the resolved model.
     trajectory = {**_trajectory(cfg), "resolved_model": mcfg.to_dict()}
-    done = 0
-    if ckpt_path.exists():
-        try:
-            state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # a checkpoint from elsewhere, or damaged
-            raise ConfigError(f"{ckpt_path}: cannot read the training checkpoint ({exc})") from exc
-        if state.get("trajectory") != trajectory:
-            raise ConfigError(f"{ckpt_path}: checkpoint of a different training run (config "
-                              "differs); use a new output folder")
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["torch_rng"])
-        aug_gen.set_state(state["augment_rng"])
-        done = int(state["step"])
-        _trim_log(log_path, done)
-    elif log_path.exists():
-        log_path.unlink()  # a log without a checkpoint belongs to no step we can resume
+    done = resume_state(ckpt_path, trajectory, model, optimizer, aug_gen, log_path)
 
     def checkpoint(step: int) -> None:
         _atomic_save({"step": step, "model": model.state_dict(),

@@ -233,7 +233,7 @@ def _train(recipe: FrontEndRecipe, dialogues: list[Dialogue], cache_dir: Path,
     from haru_sim.vap.data import MMVAPChunks, collate_chunks
     from haru_sim.vap.loss import mmvap_loss
     from haru_sim.vap.model import save_model
-    from haru_sim.vap.train import _lr_at, _trim_log
+    from haru_sim.vap.train import _lr_at, resume_state
 
     cfg = recipe.train
     out = Path(cfg.out_dir)
@@ -259,20 +259,7 @@ def _train(recipe: FrontEndRecipe, dialogues: list[Dialogue], cache_dir: Path,
     trajectory = json.loads(json.dumps({**recipe.to_dict(), "resolved_model": mcfg.to_dict()}))
     for k in ("steps", "epochs", "checkpoint_every", "out_dir", "progress", "threads"):
         trajectory["train"].pop(k, None)
-    done = 0
-    if ckpt_path.exists():
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-        if state.get("trajectory") != trajectory:
-            raise ConfigError(f"{ckpt_path}: checkpoint of a different training run; use a new "
-                              "output folder")
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["torch_rng"])
-        aug_gen.set_state(state["augment_rng"])
-        done = int(state["step"])
-        _trim_log(log_path, done)  # steps logged after the last checkpoint are redone
-    elif log_path.exists():
-        log_path.unlink()
+    done = resume_state(ckpt_path, trajectory, model, optimizer, aug_gen, log_path)
     n_frames = chunk_cfg.chunk_frames
     last = min(total, stop_after) if stop_after is not None else total
     model.train()

@@ -207,7 +207,9 @@ class HaruMediationEnv(gym.Env, EzPickle):
     ``robot_speaking`` and ``truth``: the episode's
     :class:`~haru_sim.mediation.scoring.GroundTruth` at the control rate, for reference
     policies that may read the answers (the ceiling); open loop the window's, closed loop the
-    recording's from the window start (the conversation as it would go without the robot).
+    recording's from the window start (the conversation as it would go without the robot); and
+    ``lookahead``, the task's :class:`~haru_sim.env.task.Lookahead` (what the scorer will read
+    ahead, computed only when a policy asks).
     Face dropout, audio noise (live mode) and every other random draw come from
     ``self.np_random``, so the same seed gives the same episode and scores.
 
@@ -311,7 +313,7 @@ class HaruMediationEnv(gym.Env, EzPickle):
                         n_steps=n)
         return self._observation(), {"time": 0.0, "dialogue_id": d.id, "start_s": start,
                                      "looked_at": sensed.looked_at, "robot_speaking": False,
-                                     "truth": truth}
+                                     "truth": truth, "lookahead": self.task.lookahead}
 
     def _parse_action(self, action) -> tuple[int, np.ndarray | None, int]:
         """``(gaze target index, -1 in joint mode; joint goals or None; intervention 0/1/2)``."""

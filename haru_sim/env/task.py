@@ -41,20 +41,27 @@ covered). What reads what:
 - **perception** rows (precomputed, va_only, calibrated) and the interaction statistics over
   them are read at the mapped recording frame (see :class:`MediationTask`); the oracle and
   live perception compute theirs in episode time from the simulated conversation.
+
+**Privileged look-ahead** (:class:`Lookahead`, ``MediationTask.lookahead``; the environment's
+reset info carries it as ``info["lookahead"]``): for reference policies that may read the
+answers (the ceiling), what the scorer will read if the robot says nothing more, and the
+judge's verdict on a prompt started now. Nothing is computed unless a policy asks, so ordinary
+steps cost nothing.
 """
 
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from haru_sim.dialogue.model import segments_to_frames
 from haru_sim.env.config import EnvConfig
 from haru_sim.env.interaction import InteractionConfig, InteractionTracker, interaction_stats
-from haru_sim.env.perception import Episode, Perception
+from haru_sim.env.perception import Episode, Perception, future_without_robot
 from haru_sim.env.response import ClosedLoopConversation
 from haru_sim.env.reward import EpisodeReward
 from haru_sim.mediation.contract import (
@@ -68,6 +75,7 @@ from haru_sim.mediation.contract import (
     addressee_of,
 )
 from haru_sim.mediation.scoring import (
+    APPROPRIATE,
     ClosedLoopRecord,
     EpisodeScores,
     EpisodeTimeline,
@@ -76,6 +84,7 @@ from haru_sim.mediation.scoring import (
     InterventionJudge,
     ScoringConfig,
     Verdict,
+    judge_intervention,
     score_episode,
 )
 
@@ -147,6 +156,79 @@ def history_va(episode: Episode, control_hz: float) -> np.ndarray:
     return episode.dialogue.window(0.0, episode.start_s).va_frames(control_hz)
 
 
+class Lookahead:
+    """Privileged, read-only view of the episode ahead, for reference policies (the ceiling):
+    what the scorer and the judge will read, computed on request from the task's own state.
+
+    - :meth:`truth`: the :class:`~haru_sim.mediation.scoring.GroundTruth` the scorer's gaze
+      metrics will read (the episode's frames, with the speech before the window), if the robot
+      starts no further utterance from now on. Open loop it is the window's (the robot changes
+      nothing). Closed loop it is the simulated conversation's: what happened so far, then the
+      response rules run on (:func:`haru_sim.env.perception.future_without_robot`, the
+      machinery the closed-loop oracle perception reads, with a copy of the conversation's
+      random generator). It is recomputed after each new intervention and otherwise cached.
+    - :meth:`prompt_verdict`: the judge's verdict
+      (:func:`~haru_sim.mediation.scoring.judge_intervention`) on a prompt to ``addressee``
+      started at the coming step. Closed loop the prompt is tried on a copy of the
+      conversation, run on until its consequences are logged (its utterance, the longest
+      response gap, a step), so barge-ins, collisions and pre-emptions are those the episode
+      would see; ``covers`` says whether its opportunity is not yet covered.
+
+    Exact for every perception but ``live``: only live perception draws from the episode's
+    random generator during the episode, so with it a copy's response gaps can differ from the
+    ones the conversation will draw (the verdicts do not depend on them).
+    """
+
+    def __init__(self, task: MediationTask):
+        self._task = task
+        self._cache: tuple[int, GroundTruth] | None = None
+
+    def reset(self) -> None:
+        self._cache = None
+
+    @property
+    def step(self) -> int:
+        """The coming control step (a frame of :meth:`truth`)."""
+        return self._task.step_index
+
+    def truth(self) -> GroundTruth:
+        """The scorer's ground truth of the episode if the robot says nothing more (class doc)."""
+        task = self._task
+        conv = task.conversation
+        if conv is None:
+            return task.truth
+        made = len(task.interventions)
+        if self._cache is not None and self._cache[0] == made:
+            return self._cache[1]
+        rate, n = task.truth.frame_rate, task.n
+        segs = future_without_robot(conv, n / rate)
+        va = np.stack([segments_to_frames(s, n, rate) for s in segs], axis=1)
+        truth = GroundTruth(va, rate, task.scoring, history=task.truth.history)
+        self._cache = (made, truth)
+        return truth
+
+    def prompt_verdict(self, addressee: int) -> Verdict | None:
+        """The verdict on a prompt to ``addressee`` (0 = A, 1 = B) started at the coming step;
+        None when it would be ignored (the robot still speaks) or the episode has ended."""
+        import copy
+
+        task = self._task
+        if task.episode is None or task.done or task.robot_speaking():
+            return None
+        t0, conv = task.time, task.conversation
+        if conv is None:
+            verdict = judge_intervention(Intervention(t0, int(addressee)), task.truth)
+        else:
+            iv = Intervention(t0, int(addressee), recording_s=conv.r - task.episode.start_s)
+            sim = copy.deepcopy(conv)
+            sim.robot_says(task.scoring.intervention_s, int(addressee))
+            sim.advance(t0 + task.scoring.intervention_s + sim.config.gap_max_s + task.dt)
+            verdict = judge_intervention(iv, task.truth, events=sim.events)
+        if verdict is not None and verdict.outcome == APPROPRIATE:
+            verdict = replace(verdict, covers=verdict.opportunity not in task.judge.covered)
+        return verdict
+
+
 @dataclass(slots=True)
 class StepOutcome:
     """The task's part of one ``env.step``: reward terms, whether the window ended, info."""
@@ -185,6 +267,8 @@ class MediationTask:
         self.dt = config.dt
         self.episode: Episode | None = None
         self.truth: GroundTruth | None = None
+        #: Privileged view of the episode ahead (reference policies only; see Lookahead).
+        self.lookahead = Lookahead(self)
 
     # -- an episode ------------------------------------------------------------------------------
     def reset(self, episode: Episode, truth: GroundTruth, rng: np.random.Generator,
@@ -241,6 +325,7 @@ class MediationTask:
         self._sensed = sensed
         self._terms = dict.fromkeys(REWARD_TERMS, 0.0)
         self._ignored = False
+        self.lookahead.reset()
 
     @property
     def time(self) -> float:

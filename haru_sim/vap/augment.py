@@ -30,6 +30,7 @@ speech RMS, so silences get a noise floor as real lines have) and a level change
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -41,7 +42,7 @@ from haru_sim.vap.model import speaker_swap_permutation
 
 __all__ = ["MMVAPBatch", "modality_dropout", "swap_speakers", "augment",
            "ChannelAugmentConfig", "degrade_channel", "degrade_audio", "room_impulse_response",
-           "colored_noise"]
+           "colored_noise", "rendition_rng"]
 
 
 @dataclass
@@ -181,6 +182,12 @@ class ChannelAugmentConfig:
                               "choose from white, pink, brown")
         if self.sample_rate != 16000:
             raise ConfigError(f"channel augmentation runs at 16 kHz, not {self.sample_rate} Hz")
+
+
+def rendition_rng(seed: int, session: str, rendition: int) -> np.random.Generator:
+    """The generator of degraded rendition ``rendition`` of a session (a cache of a frozen
+    front-end's features holds several): a function of ``(seed, session, rendition)`` only."""
+    return np.random.default_rng([seed, zlib.crc32(session.encode()), rendition])
 
 
 def room_impulse_response(rt60_s: float, rng: np.random.Generator,

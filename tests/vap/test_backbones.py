@@ -615,15 +615,24 @@ RECIPES = sorted((Path(__file__).parents[2] / "assets" / "mmvap" / "backbones").
 
 
 def test_backbone_recipes_parse_and_name_their_checkpoints():
+    from haru_sim.vap.backbones.feature_cache import CACHED_TRAINER, FrontEndRecipe, recipe_trainer
     from haru_sim.vap.train import TrainConfig
 
-    assert len(RECIPES) >= 5
+    with_backbone = 0
     for path in RECIPES:
-        cfg = TrainConfig.from_yaml(path)
+        if recipe_trainer(path) == CACHED_TRAINER:
+            cfg = FrontEndRecipe.from_yaml(path).train
+        else:
+            cfg = TrainConfig.from_yaml(path)
+        if "backbone" not in cfg.model:  # the comparison's log-mel baseline
+            assert "log-mel" in path.read_text(), path
+            continue
+        with_backbone += 1
         spec = BackboneSpec.from_dict(cfg.model["backbone"])
         assert spec.audio or spec.av or spec.face, path
         refs = [spec.audio_checkpoint, spec.av_checkpoint, spec.face_checkpoint]
         assert any(r for r in refs), f"{path.name}: a recipe names the weights it needs"
+    assert with_backbone >= 7
 
 
 def noise_dialogue(i: int, seconds: float = 8.0):

@@ -2,8 +2,10 @@
 # the silero-vad package). Only the projection, the transformer and the heads train, from
 # features cached once per corpus: the clean audio and 4 degraded renditions per session
 # (haru_sim.vap.augment.degrade_audio). Train with
-#   python -m haru_sim.vap.backbones.feature_cache --corpus corpora/synth40_a \
+#   haru-sim vap train --corpus corpora/synth40_a \
 #       --config assets/mmvap/recipes/silero_audio.yaml --out runs/silero_audio
+# (trainer: cached_features; `python -m haru_sim.vap.backbones.feature_cache` runs the same)
+trainer: cached_features
 variant: audio
 model:
   # Sized for a shared 2-core CPU (about 0.15 CPU-seconds a step): no dropout (attention dropout

@@ -44,13 +44,48 @@ from torch import Tensor
 from haru_sim.configs import from_mapping, read_yaml_mapping
 from haru_sim.dialogue.model import Dialogue
 from haru_sim.errors import ConfigError
-from haru_sim.vap.augment import ChannelAugmentConfig, MMVAPBatch, augment, degrade_audio
+from haru_sim.vap.augment import (
+    ChannelAugmentConfig,
+    MMVAPBatch,
+    augment,
+    degrade_audio,
+    rendition_rng,
+)
 from haru_sim.vap.model import MMVAP, MMVAPOutput
 
-__all__ = ["FrontEndRecipe", "FeatureCache", "build_feature_cache", "forward_from_features",
-           "train_from_cache", "main"]
+__all__ = ["FrontEndRecipe", "FeatureCache", "FrameFeatureSource", "build_feature_cache",
+           "feature_source", "forward_from_features", "forward_from_windows", "recipe_trainer", "train_from_cache",
+           "train_recipe", "CACHED_TRAINER", "main"]
 
 CACHE_STAMP = "cache.json"
+# A recipe's ``trainer`` key: ``haru-sim vap train`` trains end to end (the default) or, with
+# this value, from features cached once per corpus (this module).
+CACHED_TRAINER = "cached_features"
+END_TO_END_TRAINER = "end_to_end"
+
+
+def recipe_trainer(path: str | Path) -> str:
+    """The ``trainer`` a recipe YAML names: "end_to_end" (default) or "cached_features"."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: training recipe not found", source=p)
+    trainer = read_yaml_mapping(p, "training options").get("trainer", END_TO_END_TRAINER)
+    if trainer not in (END_TO_END_TRAINER, CACHED_TRAINER):
+        raise ConfigError(f"{p}: trainer {trainer!r}: choose {END_TO_END_TRAINER!r} or "
+                          f"{CACHED_TRAINER!r}", source=p)
+    return trainer
+
+
+def train_recipe(corpus: str | Path, config: str | Path, out: str | Path, *,
+                 cache: str | Path | None = None, **overrides: Any) -> Path:
+    """Train a cached-feature recipe on a corpus's train split into ``out`` (what
+    ``haru-sim vap train --config`` runs for ``trainer: cached_features``); ``overrides``:
+    ``TrainConfig`` fields (None = the recipe's)."""
+    from haru_sim.vap.train import load_dialogues
+
+    recipe = FrontEndRecipe.from_yaml(config, out_dir=str(out), **overrides)
+    dialogues = load_dialogues(corpus, recipe.train.split)
+    return train_from_cache(recipe, dialogues, cache or Path(out) / "features")
 
 
 @dataclass
@@ -77,6 +112,10 @@ class FrontEndRecipe:
         if not p.is_file():
             raise ConfigError(f"{p}: training recipe not found", source=p)
         data = dict(read_yaml_mapping(p, "training options"))
+        trainer = data.pop("trainer", CACHED_TRAINER)
+        if trainer != CACHED_TRAINER:
+            raise ConfigError(f"{p}: trainer {trainer!r}: this recipe is trained from cached "
+                              f"features only with trainer: {CACHED_TRAINER}", source=p)
         aug = data.pop("channel_augment", None) or {}
         renditions = data.pop("renditions", 4)
         if not isinstance(renditions, int) or isinstance(renditions, bool):
@@ -107,10 +146,6 @@ def _frontend_fingerprint(model: MMVAP) -> dict[str, Any]:
         crc = zlib.crc32(t.detach().cpu().contiguous().numpy().tobytes(), crc)
     return {"backbone": model.config.backbone, "weights_crc32": crc, "hop": model.config.hop,
             "frame_hz": model.config.frame_hz}
-
-
-def _rendition_rng(seed: int, session: str, rendition: int) -> np.random.Generator:
-    return np.random.default_rng([seed, zlib.crc32(session.encode()), rendition])
 
 
 @torch.no_grad()
@@ -167,7 +202,7 @@ def build_feature_cache(model: MMVAP, dialogues: list[Dialogue], root: str | Pat
         out = []
         for r in range(renditions + 1):
             x = audio if r == 0 else degrade_audio(audio, augment_cfg,
-                                                   _rendition_rng(seed, d.id, r), va, hop)
+                                                   rendition_rng(seed, d.id, r), va, hop)
             out.append(session_features(model, x, len(va)))
         tmp = root / f"{d.id}.tmp.npy"
         np.save(tmp, np.stack(out).astype(np.float16))
@@ -204,6 +239,60 @@ def _chunk_features(cache: FeatureCache, session: str, rendition: int, start: in
     out = np.zeros((2, n, arr.shape[-1]), np.float32)
     out[:, : seg.shape[1]] = seg
     return torch.from_numpy(out)
+
+
+class FrameFeatureSource:
+    """Per-frame features of a front-end frozen whole (``session_features``), for the trainer:
+    ``build`` (once per corpus), ``batch`` (the chunks' features), ``forward``."""
+
+    cache: FeatureCache | None = None
+
+    def build(self, model: MMVAP, dialogues: list[Dialogue], root: str | Path,
+              augment_cfg: ChannelAugmentConfig, renditions: int, seed: int,
+              progress: bool = True) -> None:
+        trainable = [n for n, p in model.audio_encoder.encoder.named_parameters()
+                     if p.requires_grad]
+        if trainable:
+            raise ConfigError(f"the front-end has trainable weights ({trainable[0]!r}, ...) that "
+                              "a cache of its outputs would freeze: set backbone.lora_r: 0, or "
+                              "adapt only Whisper's last blocks (a window cache)")
+        self.cache = build_feature_cache(model, dialogues, root, augment_cfg, renditions, seed,
+                                         progress)
+
+    def batch(self, items: list[dict], picks: list[int], n: int) -> tuple[Tensor, None]:
+        assert self.cache is not None
+        return torch.stack([_chunk_features(self.cache, it["dialogue"], r, it["start"], n)
+                            for it, r in zip(items, picks, strict=True)]), None
+
+    def frames(self, model: MMVAP, feats: Tensor, valid: Tensor | None) -> Tensor:
+        return feats
+
+
+def forward_from_windows(model: MMVAP, windows: Tensor, valid: Tensor, block: int,
+                         audio_mask: Tensor | None = None) -> MMVAPOutput:
+    """``MMVAP.forward`` of an audio-only Whisper model from the cached inputs of block
+    ``block`` for consecutive windows ``(B, 2, K, W, d)`` (``valid (B, 2, K)``): the adapted
+    blocks, ``ln_post``, the projection, the transformer, the heads (``window_cache``)."""
+    from haru_sim.vap.backbones.window_cache import WindowFeatureSource
+
+    source = WindowFeatureSource(model, block)
+    return forward_from_features(model, source.frames(model, windows, valid), audio_mask)
+
+
+def feature_source(model: MMVAP) -> FrameFeatureSource | Any:
+    """The cache a recipe's front-end trains from: Whisper with trainable adapters on its last
+    blocks -> cached windows (``window_cache``); any front-end frozen whole -> cached frames."""
+    from haru_sim.vap.backbones.window_cache import (
+        WindowFeatureSource,
+        first_adapted_block,
+        whisper_window_parts,
+    )
+
+    if whisper_window_parts(model) is not None:
+        block = first_adapted_block(model)
+        if block is not None:
+            return WindowFeatureSource(model, block)
+    return FrameFeatureSource()
 
 
 def _atomic_save(obj: Any, path: Path) -> None:
@@ -244,8 +333,9 @@ def _train(recipe: FrontEndRecipe, dialogues: list[Dialogue], cache_dir: Path,
         raise ConfigError("cached features train audio-only models: use variant 'audio'")
     torch.manual_seed(cfg.seed)
     model = MMVAP(mcfg)
-    cache = build_feature_cache(model, dialogues, cache_dir, recipe.channel_augment,
-                                recipe.renditions, cfg.seed, cfg.progress)
+    source = feature_source(model)
+    source.build(model, dialogues, cache_dir, recipe.channel_augment, recipe.renditions,
+                 cfg.seed, cfg.progress)
     chunk_cfg = replace(cfg.chunk_config(mcfg), use_audio=False, use_face=False)
     dataset = MMVAPChunks(dialogues, chunk_cfg)
     if len(dataset) == 0:
@@ -278,16 +368,15 @@ def _train(recipe: FrontEndRecipe, dialogues: list[Dialogue], cache_dir: Path,
             idx = order[b * cfg.batch_size:(b + 1) * cfg.batch_size]
             items = [dataset[i] for i in idx]
             batch, frame_mask = collate_chunks(items)
-            feats = torch.stack([_chunk_features(cache, it["dialogue"], int(pick[i]),
-                                                 it["start"], n_frames)
-                                 for i, it in zip(idx, items, strict=True)])
+            feats, valid = source.batch(items, [int(pick[i]) for i in idx], n_frames)
             batch = MMVAPBatch(audio=feats, va=batch.va, labels=batch.labels)
             if cfg.augment:
                 batch = augment(batch, 0.0, mcfg.audio_drop_p, mcfg.swap_p, mcfg.hop, aug_gen)
             lr = _lr_at(step, total, cfg)
             for group in optimizer.param_groups:
                 group["lr"] = lr
-            output = forward_from_features(model, batch.audio, batch.audio_mask)
+            output = forward_from_features(model, source.frames(model, batch.audio, valid),
+                                           batch.audio_mask)
             loss = mmvap_loss(output, batch.va, batch.labels, mu=mcfg.mu,
                               frame_rate=mcfg.frame_hz, frame_mask=frame_mask)
             optimizer.zero_grad(set_to_none=True)
@@ -320,8 +409,6 @@ def _train(recipe: FrontEndRecipe, dialogues: list[Dialogue], cache_dir: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
-    from haru_sim.vap.train import load_dialogues
-
     p = argparse.ArgumentParser(prog="python -m haru_sim.vap.backbones.feature_cache",
                                 description="train MM-VAP above a frozen front-end from "
                                             "features cached once per corpus")
@@ -333,11 +420,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--threads", type=int, default=None)
     args = p.parse_args(argv)
-    recipe = FrontEndRecipe.from_yaml(args.config, out_dir=args.out, steps=args.steps,
-                                      threads=args.threads)
-    dialogues = load_dialogues(args.corpus, recipe.train.split)
-    path = train_from_cache(recipe, dialogues, args.cache or Path(args.out) / "features")
-    print(path)
+    print(train_recipe(args.corpus, args.config, args.out, cache=args.cache, steps=args.steps,
+                       threads=args.threads))
     return 0
 
 

@@ -212,13 +212,19 @@ class WhisperEncoder(nn.Module):
         return {k: v for k, v in self.state_dict().items()
                 if not k.startswith(("flamingo.", "video_projection"))}
 
-    def forward(self, mel: Tensor, video: Tensor | None = None) -> Tensor:
+    def embed(self, mel: Tensor) -> Tensor:
+        """The convolutional stem and positional embedding: ``mel`` -> the first block's input
+        ``(N, T, n_state)`` (what a cache of the frozen layers below a LoRA-adapted block
+        starts from)."""
         x = F.gelu(self.conv1(mel))
         x = F.gelu(self.conv2(x)).transpose(1, 2)
         if x.shape[1] > self.dims.n_ctx:
             raise ValueError(f"{x.shape[1]} frames exceed Whisper's {self.dims.n_ctx}-frame "
                              "context (30 s)")
-        x = x + self.positional_embedding[: x.shape[1]]
+        return x + self.positional_embedding[: x.shape[1]]
+
+    def forward(self, mel: Tensor, video: Tensor | None = None) -> Tensor:
+        x = self.embed(mel)
         xv = None
         if self.flamingo is not None:
             if video is None:

@@ -145,6 +145,18 @@ def _train(args: argparse.Namespace) -> int:
         data = args.corpus
     overrides = {"variant": args.variant, "steps": args.steps, "seed": args.seed,
                  "threads": args.threads, "out_dir": str(_out_dir(args.out))}
+    if args.config is not None and args.swb is None and not args.all_variants:
+        from haru_sim.vap.backbones.feature_cache import (
+            CACHED_TRAINER,
+            recipe_trainer,
+            train_recipe,
+        )
+
+        if recipe_trainer(args.config) == CACHED_TRAINER:  # frozen front-end: cached features
+            overrides.pop("out_dir")
+            overrides["progress"] = False if args.no_progress else None
+            print(f"wrote {train_recipe(args.corpus, args.config, args.out, **overrides)}")
+            return 0
     if args.config is not None:
         cfg = TrainConfig.from_yaml(args.config, **overrides)
     else:

@@ -35,6 +35,7 @@ from haru_sim.evaluation.spec import (
     resolve,
 )
 from haru_sim.mediation.contract import ENV_ID
+from haru_sim.mediation.scoring import SCORING_VERSION
 from haru_sim.policies.base import Policy
 
 __all__ = ["EpisodeRunner", "EpisodeSpec", "ResolvedSpec", "Step", "dialogue_ids", "make_env",
@@ -152,7 +153,9 @@ class EpisodeRunner:
                 "env_overrides": spec.env_overrides, "steps": self.steps,
                 # closed_loop (the people respond to the robot) or open_loop
                 "response": self.env.unwrapped.config.response,
-                "wall_s": round(time.perf_counter() - self._t0, 3), "scores": self.scores()}
+                "wall_s": round(time.perf_counter() - self._t0, 3),
+                # the scores' definition they were computed by (also part of the key)
+                "scoring_version": SCORING_VERSION, "scores": self.scores()}
 
     def close(self) -> None:
         self.env.close()

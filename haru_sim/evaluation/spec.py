@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from haru_sim.errors import ConfigError
+from haru_sim.mediation.scoring import SCORING_VERSION
 from haru_sim.policies.base import Policy, load_agent, policy_entry
 
 # The runner talks to the env in these modes; nobody may override them.
@@ -198,13 +199,15 @@ def resolve(spec: EpisodeSpec | ResolvedSpec, *, policy: Policy | None = None,
 
 
 def _key(spec: EpisodeSpec, agent: ResolvedAgent) -> str:
-    """A stable identity: the agent's resolved parameters and the source of its policy class
-    (and its bases) are part of it, so editing a preset or the policy's code makes a resumed
-    run redo that agent's episodes instead of reusing stale ones. Changes to the environment's
-    code are not: use a fresh output folder after those."""
+    """A stable identity: the agent's resolved parameters, the source of its policy class
+    (and its bases) and the scores' definition (``SCORING_VERSION``) are part of it, so editing
+    a preset, the policy's code or what a score means makes a resumed run redo those episodes
+    instead of reusing stale ones. Changes to the environment's code are not: use a fresh
+    output folder after those."""
     config = asdict(agent.config) if dataclasses.is_dataclass(agent.config) else None
     ident = {**asdict(spec), "agent_policy": agent.policy or agent.name, "agent_config": config,
-             "agent_env": agent.env_block, "policy_code": agent.code_hash}
+             "agent_env": agent.env_block, "policy_code": agent.code_hash,
+             "scoring_version": SCORING_VERSION}
     if spec.start_s is None:  # a drawn window: the key of the releases before start_s
         del ident["start_s"]
     blob = json.dumps(ident, sort_keys=True, default=str)

@@ -86,6 +86,15 @@ from haru_sim.mediation.outcomes import ResponseEvent, closed_loop_outcomes, par
 
 SPEAKER_NAMES = ("A", "B")
 
+#: The version of the scores' definitions: this module, :mod:`haru_sim.mediation.floor` and
+#: :mod:`haru_sim.mediation.outcomes`. It is part of every evaluation record's key
+#: (``haru_sim.evaluation.spec``), so a resumed ``haru-sim evaluate`` or ``tune`` re-runs the
+#: episodes an older definition scored instead of mixing them into a table. Bump it by hand
+#: with any change that can alter a score; an edit that cannot (a comment, a refactor) keeps
+#: it, so finished runs survive it. ``tests/mediation/test_scoring_version.py`` pins the
+#: sources' hash to the version, so an edit cannot pass the tests without that decision.
+SCORING_VERSION = 1
+
 
 @dataclass(frozen=True)
 class ScoringConfig:

@@ -100,7 +100,7 @@ class AgentEpisode:
             # (the strip shows what is ahead of the playhead, so it is needed before stepping).
             truth = window_truth(episode, int(round(episode.duration_s * rate)), rate, scoring)
             self.record = EpisodeRecord(truth.va.astype(np.float32), rate, start_s=self.start_s,
-                                        scoring=scoring,
+                                        scoring=scoring, history=truth.history,
                                         label=f"{self.name} on {self.spec.dialogue_id}")
         except BaseException:
             self.runner.close()

@@ -4,7 +4,10 @@
 ``[k / rate, (k + 1) / rate)`` seconds after the window start, the scorer's convention):
 
 - from the recording, known at reset: both people's voice activity, the expected gaze target
-  (:func:`haru_sim.mediation.scoring.expected_gaze`) and the mediation opportunities;
+  (:func:`haru_sim.mediation.scoring.expected_gaze`) and the mediation opportunities, read
+  through the scorer's :class:`~haru_sim.mediation.scoring.GroundTruth` with the speech
+  before the window (``history``), so a window starting mid-dialogue shows the scorer's
+  opportunities (a dominance share and "the less talkative person" count that speech);
 - recorded as the episode runs: the perceived ``p_future`` and ``p_bc`` that the policy saw
   when it chose step ``k``'s action, the events detected from them, where the gaze physically
   was at the end of step ``k`` (the env's ``info["looked_at"]``), and the interventions it
@@ -108,7 +111,10 @@ class EpisodeRecord:
     scoring: ScoringConfig = field(default_factory=ScoringConfig)
     label: str = ""
     thresholds: EventThresholds = field(default_factory=mediator_thresholds)
-    truth: GroundTruth | None = None  # built from va when not given
+    truth: GroundTruth | None = None  # built from va and history when not given
+    #: ``(h, 2)`` the recording's voice activity before the window (the scorer's
+    #: ``GroundTruth.history``); taken from ``truth`` when that is given.
+    history: np.ndarray | None = None
     expected: np.ndarray = field(init=False)
     opportunities: list[Opportunity] = field(init=False)
     p_future: np.ndarray = field(init=False)
@@ -122,9 +128,10 @@ class EpisodeRecord:
 
     def __post_init__(self) -> None:
         if self.truth is None:
-            self.truth = GroundTruth(self.va, self.rate, self.scoring)
+            self.truth = GroundTruth(self.va, self.rate, self.scoring, history=self.history)
         elif self.truth.va.shape != np.shape(self.va) or self.truth.frame_rate != self.rate:
             raise ConfigError("EpisodeRecord: the ground truth given is not this episode's")
+        self.history = self.truth.history
         self.va = self.truth.va
         n = len(self.va)
         self.expected = self.truth.expected
@@ -184,7 +191,7 @@ class EpisodeRecord:
         va[:self.steps] = timeline.va[:self.steps]
         if self.steps >= self.n:
             va = timeline.va
-        self.truth = GroundTruth(va, self.rate, self.scoring)
+        self.truth = GroundTruth(va, self.rate, self.scoring, history=self.history)
         self.va, self.expected = self.truth.va, self.truth.expected
         self.opportunities = self.truth.opportunities  # drawn in episode time
         self.interventions = list(timeline.interventions)
@@ -195,7 +202,7 @@ class EpisodeRecord:
         """What the scorer reads (steps not run count as gaze on nobody)."""
         return EpisodeTimeline(va=self.va, gaze=np.maximum(self.gaze, -1),
                                interventions=list(self.interventions), frame_rate=self.rate,
-                               closed_loop=self.closed_loop)
+                               closed_loop=self.closed_loop, history_va=self.history)
 
     def held_spans(self) -> list[tuple[float, float]]:
         """Closed loop: episode ``(t0, t1)`` in which the recording was held."""
@@ -215,7 +222,8 @@ class EpisodeRecord:
         if cl is None:
             return [v.outcome for v in judge_all(self.interventions, self.truth)]
         if getattr(self, "_recording", None) is None:
-            self._recording = GroundTruth(cl.recording_va, self.rate, self.scoring)
+            self._recording = GroundTruth(cl.recording_va, self.rate, self.scoring,
+                                          history=self.history)
         return [v.outcome for v in judge_all(self.interventions, self._recording, cl.events)]
 
 

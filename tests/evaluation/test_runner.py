@@ -99,6 +99,38 @@ def test_agent_params_and_code_enter_the_key(corpus3):
     assert base.agent.code_hash and base.agent.config.hangover_s == pytest.approx(0.3)
 
 
+def test_a_resume_reruns_episodes_an_older_scoring_version_scored(corpus3, tmp_path,
+                                                                   monkeypatch):
+    """The scores' definition is part of the key: records of an older SCORING_VERSION are
+    stale, so a resumed run redoes them instead of mixing them into the table."""
+    from haru_sim.mediation import scoring
+
+    specs = [_spec(corpus3, seed=s) for s in (0, 1)]
+    ran: list[str] = []
+
+    def fake(resolved: ResolvedSpec) -> dict:
+        ran.append(resolved.key)
+        return {"key": resolved.key, "agent": resolved.agent.name, "scores": {},
+                "scoring_version": spec_module.SCORING_VERSION}
+
+    path = tmp_path / "r.jsonl"
+    first = run_specs(specs, path, progress=False, episode_fn=fake)
+    assert len(ran) == 2 and all(r["scoring_version"] == scoring.SCORING_VERSION for r in first)
+    run_specs(specs, path, progress=False, episode_fn=fake)
+    assert len(ran) == 2  # same definition: every record reused
+    monkeypatch.setattr(spec_module, "SCORING_VERSION", scoring.SCORING_VERSION + 1)
+    again = run_specs(specs, path, progress=False, episode_fn=fake)
+    assert len(ran) == 4 and set(ran[2:]).isdisjoint(ran[:2])  # re-run under new keys
+    assert all(r["scoring_version"] == scoring.SCORING_VERSION + 1 for r in again)
+
+
+def test_the_record_names_its_scoring_version(corpus3):
+    from haru_sim.mediation.scoring import SCORING_VERSION
+
+    record = run_episode(_spec(corpus3))
+    assert record["scoring_version"] == SCORING_VERSION
+
+
 def test_an_agent_preset_is_read_once_per_run(corpus3, tmp_path, monkeypatch):
     calls: list[str] = []
     real = spec_module.load_agent

@@ -224,6 +224,54 @@ def test_record_agrees_with_the_scorer(corpus):
     assert verdicts.count("appropriate") == scores["appropriate"]
 
 
+def _mid_dialogue(rate: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """A window whose 1.5 s pause is a dominance opportunity only counting the speech before
+    it: in the window B speaks 0-2 s and A 2.5-6 s (A 64 % of it, under the 70 % share); before
+    the window A spoke 20 s and B 1 s."""
+    history = np.zeros((int(30 * rate), 2), np.float32)
+    history[int(2 * rate):int(22 * rate), 0] = 1
+    history[int(25 * rate):int(26 * rate), 1] = 1
+    va = np.zeros((int(12 * rate), 2), np.float32)
+    va[:int(2 * rate), 1] = 1
+    va[int(2.5 * rate):int(6 * rate), 0] = 1
+    va[int(7.5 * rate):int(11 * rate), 0] = 1
+    return va, history
+
+
+def test_a_window_starting_mid_dialogue_shows_the_scorers_opportunities():
+    from haru_sim.mediation.scoring import EpisodeTimeline, GroundTruth
+
+    va, history = _mid_dialogue()
+    scorer = GroundTruth(va, 20.0, history=history).opportunities
+    assert [o.kind for o in scorer] == ["dominance"] and scorer[0].addressee == 1
+    assert GroundTruth(va, 20.0).opportunities == []  # the window alone has none
+    record = EpisodeRecord(va, 20.0, history=history)
+    assert record.opportunities == scorer
+    gaze = np.zeros(len(va), np.int8)
+    record.gaze[:] = gaze
+    timeline = record.timeline()
+    assert timeline.history_va.shape == history.shape
+    ref = score_episode(EpisodeTimeline(va, gaze, history_va=history))
+    assert score_episode(timeline).opportunities == ref.opportunities == 1
+
+
+def test_the_videos_record_carries_the_speech_before_its_window(corpus):
+    spec = EpisodeSpec(agent="reactive", dialogue_id=corpus["ids"][0],
+                       corpus=str(corpus["root"]),
+                       env_overrides={**_overrides(corpus), "episode_seconds": 8.0,
+                                      "response": "open_loop"})  # the truth is the window's
+    ep = AgentEpisode(spec, start_s=6.0)
+    try:
+        task_truth = ep.env.unwrapped.task.truth
+        assert len(ep.record.history) == 6 * 20 and ep.record.history.any()
+        np.testing.assert_array_equal(ep.record.history, task_truth.history)
+        scores = ep.finish()
+        assert ep.record.opportunities == task_truth.opportunities
+        assert len(ep.record.opportunities) == scores["opportunities"] > 0
+    finally:
+        ep.close()
+
+
 def test_timeline_png_and_strip(corpus, tmp_path):
     out = tmp_path / "t.png"
     assert main(["video", "timeline", "--agent", "reactive", "--corpus", str(corpus["root"]),

@@ -8,6 +8,8 @@
   accuracy, thresholds tuned on the validation split, sample counts) on the test split.
   ``--swb [ROOT]``: Switchboard has no test split here, so thresholds are tuned on the
   even-numbered validation calls and the table is scored on the odd-numbered ones.
+* ``vap curve --run DIR [--swb-limit N]``: validation loss and S/H, S-pred, BC-pred of every
+  snapshot of a training run on Switchboard val (the learning curve of a model's README).
 * ``vap annotate --corpus DIR --model M --out DIR``: per-dialogue ``.npz`` outputs; dialogues
   already annotated are skipped.
 * ``vap calibrate list | fit --target NAME | table``: calibrated perception
@@ -62,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--swb-limit", type=int, default=None, help="use only the first N calls")
     t.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, log, model)")
     t.add_argument("--config", type=Path, default=None, help="TrainConfig YAML")
-    t.add_argument("--variant", choices=("audio_face", "audio", "va"), default=None)
+    t.add_argument("--variant", choices=("audio_face", "audio", "va", "words_va"), default=None)
     t.add_argument("--all-variants", action="store_true",
                    help="train VA-only, audio-only and audio+face into OUT/<variant>")
     t.add_argument("--steps", type=int, default=None)
@@ -84,6 +86,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     e.add_argument("--threads", type=int, default=1, help=_THREADS_HELP)
     e.set_defaults(func=_eval)
+
+    lc = vsub.add_parser("curve", help="learning curve of a run's snapshots on Switchboard val")
+    lc.add_argument("--run", type=Path, required=True, help="run folder of 'vap train'")
+    lc.add_argument("--swb", type=Path, nargs="?", const=_SWB_DEFAULT, default=_SWB_DEFAULT,
+                    help="Switchboard timing folder (default: the shipped haru_sim/data/swb)")
+    lc.add_argument("--swb-limit", type=int, default=120, help="first N val calls (default 120)")
+    lc.add_argument("--json", type=Path, default=None, help="also write the curve as JSON")
+    lc.add_argument("--threads", type=int, default=1, help=_THREADS_HELP)
+    lc.set_defaults(func=_curve)
 
     a = vsub.add_parser("annotate", help="cache per-dialogue model outputs (.npz)")
     a.add_argument("--corpus", type=Path, required=True)
@@ -207,6 +218,35 @@ def _eval(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(table.to_dict(), indent=1))
+    return 0
+
+
+def _curve(args: argparse.Namespace) -> int:
+    from haru_sim.vap.evaluate import learning_curve
+
+    _set_threads(args.threads)
+    if not args.run.is_dir():
+        raise ConfigError(f"--run {args.run}: no such run folder")
+    calls = _swb(args, "val")
+    points = learning_curve(args.run, calls[0::2], calls[1::2], calls)
+    if not points:
+        raise ConfigError(f"--run {args.run}: no snapshots (model_step*.pt) or model.pt")
+    events = ("S/H", "S-pred", "BC-pred")
+    print(f"Learning curve of {args.run}: loss on the first {len(calls)} Switchboard val calls; "
+          "events weighted F1 (balanced accuracy), tuned on the even-numbered calls, scored "
+          "on the odd-numbered ones")
+    print("| step | val loss | VAP loss | " + " | ".join(events) + " |")
+    print("|---|---|---|" + "---|" * len(events))
+    for p in points:
+        cells = [f"{p.events[e].f1_weighted:.3f} ({p.events[e].balanced_accuracy:.3f})"
+                 if e in p.events else "-" for e in events]
+        print(f"| {p.step} | {p.loss['total']:.4f} | {p.loss['vap']:.4f} | "
+              + " | ".join(cells) + " |")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps([{"step": p.step, "path": str(p.path), "loss": p.loss,
+                                          "events": {k: vars(v) for k, v in p.events.items()}}
+                                         for p in points], indent=1))
     return 0
 
 

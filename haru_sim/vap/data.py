@@ -43,7 +43,10 @@ Chunk order is deterministic: ``chunks`` lists ``(dialogue, start)`` in dialogue
 
 VA-only dialogues (Switchboard: no audio, no faces) work with ``use_audio=False,
 use_face=False`` (the "va" variant); a dialogue without audio for a variant that needs it is a
-``ConfigError`` naming the dialogue.
+``ConfigError`` naming the dialogue. With ``use_words`` (the "words_va" variant) items also carry
+``word_ids`` / ``word_feats`` (``haru_sim.vap.words``: each word known from its end plus the
+recognition delay), computed from the whole recording's words, so a chunk's first frames know
+the words said before the chunk.
 """
 
 from __future__ import annotations
@@ -61,9 +64,10 @@ from haru_sim.errors import ConfigError
 from haru_sim.vap.augment import MMVAPBatch
 from haru_sim.vap.codebook import IGNORE_INDEX, ProjectionCodebook, chunk_labels
 from haru_sim.vap.model import MMVAPConfig
+from haru_sim.vap.words import WordTrack, word_inputs, word_track
 
 __all__ = ["DEFAULT_FACE_CUES", "ChunkConfig", "Window", "MMVAPChunks", "collate_chunks",
-           "face_cue_columns", "load_window"]
+           "collate_words", "face_cue_columns", "load_window", "word_tracks"]
 
 
 # Cue tracks read as the face input of the "features" face branch, in this column order.
@@ -90,6 +94,9 @@ class ChunkConfig:
     face_cues: tuple[str, ...] = DEFAULT_FACE_CUES
     use_audio: bool = True
     use_face: bool = True
+    use_words: bool = False
+    word_delay_s: float = 0.3
+    word_buckets: int = 1024
 
     def __post_init__(self) -> None:
         if self.chunk_seconds <= 0:
@@ -115,7 +122,9 @@ class ChunkConfig:
                    sample_rate=model.sample_rate, face_fps=model.face_fps,
                    face_size=model.face_size, face_branch=model.face_branch,
                    face_features=model.face_features, face_cues=tuple(face_cues),
-                   use_audio=model.use_audio, use_face=model.use_face)
+                   use_audio=model.use_audio, use_face=model.use_face,
+                   use_words=model.use_words, word_delay_s=model.word_delay_s,
+                   word_buckets=model.word_buckets)
 
     @property
     def hop(self) -> int:
@@ -159,6 +168,19 @@ class Window:
     faces: torch.Tensor | None  # (2, K, S, S[, 3]) uint8
     face_mask: torch.Tensor | None  # (2, K) bool
     frame_mask: torch.Tensor  # (n_frames,) bool: True where the recording has that frame
+    word_ids: torch.Tensor | None = None  # (n_frames, 2, WORD_HISTORY) int64
+    word_feats: torch.Tensor | None = None  # (n_frames, 2, WORD_FEATURES) float32
+
+
+def word_tracks(dialogue: Dialogue, cfg: ChunkConfig) -> tuple[WordTrack, WordTrack]:
+    """Both speakers' :class:`~haru_sim.vap.words.WordTrack` for a model with ``use_words``; a
+    ConfigError naming the dialogue when it carries no words at all."""
+    if not any(dialogue.words):
+        raise ConfigError(f"dialogue {dialogue.id!r} has no words, but this model variant reads "
+                          "words (use the 'va' variant for voice activity only)")
+    a, b = (word_track(ws, cfg.frame_hz, cfg.word_delay_s, cfg.word_buckets)
+            for ws in dialogue.words)
+    return a, b
 
 
 def _read_audio(dialogue: Dialogue, start: int, n_frames: int, cfg: ChunkConfig) -> torch.Tensor:
@@ -268,11 +290,14 @@ def _read_faces(dialogue: Dialogue, start: int, n_frames: int,
 
 
 def load_window(dialogue: Dialogue, start: int, n_frames: int, cfg: ChunkConfig,
-                va_frames: np.ndarray | None = None) -> Window:
+                va_frames: np.ndarray | None = None,
+                tracks: tuple[WordTrack, WordTrack] | None = None) -> Window:
     """Read frames ``[start, start + n_frames)`` of ``dialogue`` as model inputs.
 
-    ``va_frames`` (the dialogue's ``va_frames(frame_hz)``) may be passed to avoid recomputing
-    it. Frames past the recording's end are zero with ``frame_mask`` False.
+    ``va_frames`` (the dialogue's ``va_frames(frame_hz)``) and ``tracks`` (its
+    :func:`word_tracks`, with ``use_words``) may be passed to avoid recomputing them. Frames
+    past the recording's end are zero with ``frame_mask`` False. The word inputs of a frame
+    come from the whole recording's words known by then, not from the window alone.
     """
     full = dialogue.va_frames(cfg.frame_hz) if va_frames is None else va_frames
     va = np.zeros((n_frames, 2), dtype=np.float32)
@@ -287,8 +312,14 @@ def load_window(dialogue: Dialogue, start: int, n_frames: int, cfg: ChunkConfig,
         got = read(dialogue, start, n_frames, cfg)
         if got is not None:
             faces, face_mask = got
+    word_ids = word_feats = None
+    if cfg.use_words:
+        ids, feats = word_inputs(tracks or word_tracks(dialogue, cfg), start, n_frames,
+                                 cfg.frame_hz)
+        word_ids, word_feats = torch.from_numpy(ids), torch.from_numpy(feats)
     return Window(audio=audio, va=torch.from_numpy(va), faces=faces, face_mask=face_mask,
-                  frame_mask=torch.from_numpy(frame_mask))
+                  frame_mask=torch.from_numpy(frame_mask), word_ids=word_ids,
+                  word_feats=word_feats)
 
 
 class MMVAPChunks(Dataset):
@@ -306,6 +337,8 @@ class MMVAPChunks(Dataset):
         self.config = config
         self.codebook = codebook or ProjectionCodebook(frame_rate=config.frame_hz)
         self._va: list[np.ndarray] = [d.va_frames(config.frame_hz) for d in self.dialogues]
+        self._words = ([word_tracks(d, config) for d in self.dialogues] if config.use_words
+                       else None)
         self.chunks: list[tuple[int, int]] = []
         n, hop = config.chunk_frames, config.hop_frames
         for i, va in enumerate(self._va):
@@ -330,7 +363,8 @@ class MMVAPChunks(Dataset):
         i, start = self.chunks[index]
         cfg = self.config
         n = cfg.chunk_frames
-        win = load_window(self.dialogues[i], start, n, cfg, self._va[i])
+        win = load_window(self.dialogues[i], start, n, cfg, self._va[i],
+                          self._words[i] if self._words is not None else None)
         full = self._va[i]
         end = min(len(full), start + n)
         labels = np.full(n, IGNORE_INDEX, dtype=np.int64)
@@ -338,6 +372,7 @@ class MMVAPChunks(Dataset):
         labels[: end - start] = chunk_labels(full, start, end, self.codebook)
         return {"audio": win.audio, "va": win.va, "faces": win.faces, "face_mask": win.face_mask,
                 "labels": torch.from_numpy(labels), "frame_mask": win.frame_mask,
+                "word_ids": win.word_ids, "word_feats": win.word_feats,
                 "dialogue": self.dialogues[i].id, "start": start}
 
     def epoch_order(self, seed: int, epoch: int) -> list[int]:
@@ -367,3 +402,13 @@ def collate_chunks(items: Sequence[dict]) -> tuple[MMVAPBatch, torch.Tensor]:
     batch = MMVAPBatch(audio=stack("audio"), va=stack("va"), faces=faces, face_mask=face_mask,
                        labels=stack("labels"))
     return batch, torch.stack([it["frame_mask"] for it in items])
+
+
+def collate_words(items: Sequence[dict]) -> dict[str, torch.Tensor]:
+    """``{"word_ids": (B, T, 2, H), "word_feats": (B, T, 2, F)}`` for a model with
+    ``use_words`` (extra keyword arguments of ``MMVAP.forward``), ``{}`` when the items carry
+    no words."""
+    if any(it.get("word_ids") is None for it in items):
+        return {}
+    return {"word_ids": torch.stack([it["word_ids"] for it in items]),
+            "word_feats": torch.stack([it["word_feats"] for it in items])}

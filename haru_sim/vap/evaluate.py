@@ -10,6 +10,8 @@
 * ``evaluate_models`` builds the table with one row per model, named by its variant
   ("VA history only", "audio only", "audio+face"): the baselines are the other variants trained
   with the same recipe (``train.train_variants``), run through exactly the same code.
+* ``learning_curve(run_dir, val, test, loss_dialogues)``: validation loss and the event row of
+  every snapshot a training run wrote (``TrainConfig.snapshot_every``), for the model READMEs.
 * ``annotate(model, dialogues, out_dir)``: one ``<id>.npz`` per dialogue with the per-frame
   outputs the environment reads; dialogues already written are skipped (resumable, each file
   written atomically) unless their file is stale (:func:`stale_annotation`: written before
@@ -39,7 +41,7 @@ from haru_sim.mediation.contract import (
     ANNOTATION_SILENCE_BINS_KEY,
     P_SILENCE_BINS,
 )
-from haru_sim.vap.data import ChunkConfig, load_window
+from haru_sim.vap.data import ChunkConfig, load_window, word_tracks
 from haru_sim.vap.events import EventConfig, extract_events
 from haru_sim.vap.metrics import EventResult, EventTable, evaluate_events
 from haru_sim.vap.model import MMVAP, MMVAPConfig
@@ -47,16 +49,24 @@ from haru_sim.vap.zero_shot import EventScores, concat_scores, frame_scores, zer
 
 __all__ = ["VARIANT_ROWS", "variant_of", "row_name", "model_outputs", "split_scores",
            "evaluate_model", "evaluate_models", "annotate", "AnnotateReport", "annotation_path",
-           "stale_annotation", "REANNOTATE_HINT"]
+           "stale_annotation", "REANNOTATE_HINT", "CurvePoint", "validation_loss", "run_snapshots",
+           "learning_curve"]
 
 # Row names of the results table, in the order the table shows them.
-VARIANT_ROWS: dict[str, str] = {"va": "VA history only", "audio": "audio only",
-                                "audio_face": "audio+face"}
+VARIANT_ROWS: dict[str, str] = {"va": "VA history only", "words_va": "words + VA history",
+                                "audio": "audio only", "audio_face": "audio+face"}
 
 
 def variant_of(config: MMVAPConfig) -> str:
-    """The variant name of a model config ("va", "audio", "audio_face"; "audio_va", ... for
-    combinations the presets do not name)."""
+    """The variant name of a model config ("va", "words_va", "audio", "audio_face";
+    "audio_va", ... for combinations the presets do not name)."""
+    words = "words_" if config.use_words else ""
+    if words and not config.use_audio:
+        return "words_va"
+    return words + _sensor_variant(config)
+
+
+def _sensor_variant(config: MMVAPConfig) -> str:
     if config.use_audio and config.use_face:
         return "audio_face" + ("_va" if config.use_va else "")
     if config.use_audio:
@@ -86,6 +96,7 @@ def model_outputs(model: MMVAP, dialogue: Dialogue, *, block_seconds: float = 12
     step = cfg.frame_step
     model.eval()
     full_va = dialogue.va_frames(c.frame_hz)
+    tracks = word_tracks(dialogue, cfg) if c.use_words else None
     n = len(full_va)
     block = cfg.chunk_frames
     if context_frames is None:
@@ -96,9 +107,10 @@ def model_outputs(model: MMVAP, dialogue: Dialogue, *, block_seconds: float = 12
     for start in range(0, n, block):
         end = min(n, start + block)
         lead = 0 if start == 0 else min(start, context)
-        win = load_window(dialogue, start - lead, end - start + lead, cfg, full_va)
+        win = load_window(dialogue, start - lead, end - start + lead, cfg, full_va, tracks)
         out = model(audio=_as_batch(win.audio), va=_as_batch(win.va),
-                    faces=_as_batch(win.faces), face_mask=_as_batch(win.face_mask))
+                    faces=_as_batch(win.faces), face_mask=_as_batch(win.face_mask),
+                    word_ids=_as_batch(win.word_ids), word_feats=_as_batch(win.word_feats))
         va_probs[start:end] = torch.sigmoid(out.va_logits[0, lead:]).numpy()
         vap_probs[start:end] = torch.softmax(out.vap_logits[0, lead:], dim=-1).numpy()
     return {"va_probs": va_probs, "vap_probs": vap_probs}
@@ -235,3 +247,70 @@ def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *
         os.replace(tmp, path)
         report.written.append(path)
     return report
+
+
+# ---- learning curve ------------------------------------------------------------------------
+@dataclass
+class CurvePoint:
+    """One snapshot of a training run: its step, the validation loss terms (``total``, ``va``,
+    ``vap``, ``sem``: frame-weighted means) and the event row (:func:`evaluate_model`)."""
+
+    step: int
+    path: Path
+    loss: dict[str, float]
+    events: dict[str, EventResult]
+
+
+@torch.no_grad()
+def validation_loss(model: MMVAP, dialogues: Iterable[Dialogue], *, chunk_seconds: float = 10.0,
+                    batch_size: int = 16) -> dict[str, float]:
+    """The training loss of ``model`` (no augmentation, no dropout) over consecutive
+    ``chunk_seconds`` chunks of ``dialogues``, each term a mean over the labelled frames."""
+    from haru_sim.vap.data import MMVAPChunks, collate_chunks, collate_words
+    from haru_sim.vap.loss import mmvap_loss
+
+    c = model.config
+    chunks = MMVAPChunks(list(dialogues), ChunkConfig.from_model(c, chunk_seconds))
+    model.eval()
+    sums: dict[str, float] = {}
+    frames = 0
+    for i in range(0, len(chunks), batch_size):
+        items = [chunks[j] for j in range(i, min(len(chunks), i + batch_size))]
+        batch, mask = collate_chunks(items)
+        out = model(**batch.model_inputs(), **collate_words(items))
+        loss = mmvap_loss(out, batch.va, batch.labels, mu=c.mu, frame_rate=c.frame_hz,
+                          frame_mask=mask)
+        n = int(mask.sum())
+        for k, v in loss.as_floats().items():
+            sums[k] = sums.get(k, 0.0) + v * n
+        frames += n
+    return {k: v / max(frames, 1) for k, v in sums.items()}
+
+
+def run_snapshots(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """``(step, path)`` of a training run's snapshots (``train.SNAPSHOT``) and its final
+    ``model.pt``, by step."""
+    from haru_sim.vap.model import load_model
+
+    run = Path(run_dir)
+    found = {int(p.stem.rsplit("step", 1)[1]): p for p in run.glob("model_step*.pt")}
+    final = run / "model.pt"
+    if final.is_file():
+        found.setdefault(int(load_model(final)[1].get("steps", 0)), final)
+    return sorted(found.items())
+
+
+def learning_curve(run_dir: str | Path, val_dialogues: Sequence[Dialogue],
+                   test_dialogues: Sequence[Dialogue], loss_dialogues: Sequence[Dialogue], *,
+                   chunk_seconds: float = 10.0) -> list[CurvePoint]:
+    """Validation loss on ``loss_dialogues`` and the event row (thresholds tuned on
+    ``val_dialogues``, scored on ``test_dialogues``) of every snapshot of ``run_dir``."""
+    from haru_sim.vap.model import load_model
+
+    points = []
+    for step, path in run_snapshots(run_dir):
+        model = load_model(path)[0]
+        points.append(CurvePoint(step, path, validation_loss(model, loss_dialogues,
+                                                             chunk_seconds=chunk_seconds),
+                                 evaluate_model(model, val_dialogues, test_dialogues)))
+    return points

@@ -51,6 +51,7 @@ from haru_sim.vap.backbone import (
     VAEncoder,
     window_mask,
 )
+from haru_sim.vap.words import WORD_FEATURES, WORD_HISTORY
 
 __all__ = [
     "N_STATES",
@@ -61,6 +62,7 @@ __all__ = [
     "FaceFusion",
     "SpeakerBlock",
     "CrossSpeakerBlock",
+    "WordEncoder",
     "face_available_frame",
     "latest_face_index",
     "speaker_swap_permutation",
@@ -83,6 +85,8 @@ class MMVAPConfig:
     Modality flags select the variant: audio+face (default), audio-only (``use_face=False``),
     VA-only (``use_audio=False, use_face=False, use_va=True``: the Switchboard model). At least
     one of ``use_audio`` / ``use_va`` must be on (they drive the model's frame grid).
+    ``use_words`` adds the lexical branch (``WordEncoder``; its input is ``haru_sim.vap.words``:
+    each word known from its end plus ``word_delay_s``, hashed into ``word_buckets``).
 
     ``face_branch``: "cnn" for grayscale crops ``(.., H, W)``, "features" for cue vectors
     ``(.., face_features)``. ``face_temporal_layers`` causal convolutions (kernel 3, dilations
@@ -99,6 +103,9 @@ class MMVAPConfig:
     use_audio: bool = True
     use_face: bool = True
     use_va: bool = False
+    use_words: bool = False
+    word_buckets: int = 1024
+    word_delay_s: float = 0.3
     face_branch: Literal["cnn", "features"] = "cnn"
     face_size: int = 64
     face_features: int = 8
@@ -140,6 +147,12 @@ class MMVAPConfig:
             raise ConfigError(f"dim {self.dim} is not divisible by heads {self.heads}")
         if not (self.use_audio or self.use_va):
             raise ConfigError("MM-VAP needs use_audio or use_va (they set the frame grid)")
+        if self.word_buckets < 2:
+            raise ConfigError(f"word_buckets must be >= 2 (bucket 0 is 'no word'), got "
+                              f"{self.word_buckets}")
+        if not (math.isfinite(self.word_delay_s) and self.word_delay_s >= 0):
+            raise ConfigError(f"word_delay_s must be a finite number >= 0, got "
+                              f"{self.word_delay_s}")
         if self.face_branch not in ("cnn", "features"):
             raise ConfigError(f"face_branch must be 'cnn' or 'features', got {self.face_branch!r}")
         if self.context_frames < 1 or self.face_context_frames < 1:
@@ -183,10 +196,13 @@ class MMVAPConfig:
     @classmethod
     def variant(cls, name: str, source: str | None = None, **overrides: Any) -> MMVAPConfig:
         """``"audio_face"`` (default), ``"audio"`` (face branch off), ``"va"`` (VA history only),
-        with ``overrides`` type-checked (``source`` names where they came from in an error)."""
+        ``"words_va"`` (VA history and the words known so far), with ``overrides`` type-checked
+        (``source`` names where they came from in an error)."""
         flags = {"audio_face": dict(use_audio=True, use_face=True, use_va=False),
                  "audio": dict(use_audio=True, use_face=False, use_va=False),
-                 "va": dict(use_audio=False, use_face=False, use_va=True)}
+                 "va": dict(use_audio=False, use_face=False, use_va=True),
+                 "words_va": dict(use_audio=False, use_face=False, use_va=True,
+                                  use_words=True)}
         if name not in flags:
             where = f"{source}: " if source else ""
             raise ConfigError(f"{where}unknown MM-VAP variant {name!r}; choose from "
@@ -577,6 +593,8 @@ class MMVAP(nn.Module):
             self.missing_audio = nn.Parameter(torch.zeros(c.dim))
         if c.use_va:
             self.va_encoder = VAEncoder(c.dim, c.conv_layers, c.conv_kernel, c.dropout)
+        self.word_encoder: WordEncoder | None = (WordEncoder(c.dim, c.word_buckets)
+                                                 if c.use_words else None)
         if c.use_face:
             if face_encoder is None:
                 face_encoder = (FaceCNNEncoder(c.dim) if c.face_branch == "cnn"
@@ -629,8 +647,9 @@ class MMVAP(nn.Module):
     # ---- stages shared by the offline pass and streaming ----
     def encode_frames(self, audio: Tensor | None, va: Tensor | None,
                       audio_mask: Tensor | None, faces: Tensor | None = None,
-                      face_mask: Tensor | None = None) -> Tensor:
-        """Audio and VA branches -> speaker-stacked ``(2B, T, D)``."""
+                      face_mask: Tensor | None = None, word_ids: Tensor | None = None,
+                      word_feats: Tensor | None = None) -> Tensor:
+        """Audio, VA and words branches -> speaker-stacked ``(2B, T, D)``."""
         parts = []
         if self.audio_encoder is not None:
             if audio is None:
@@ -652,11 +671,19 @@ class MMVAP(nn.Module):
                 raise ValueError("this MM-VAP variant reads voice activity; pass va (B, T, 2)")
             b, t, _ = va.shape
             parts.append(self.va_encoder(va.float().transpose(1, 2).reshape(2 * b, t)))
+        if self.word_encoder is not None:
+            if word_ids is None or word_feats is None:
+                raise ValueError("this MM-VAP variant reads words; pass word_ids (B, T, 2, "
+                                 f"{WORD_HISTORY}) and word_feats (B, T, 2, {WORD_FEATURES}) "
+                                 "(haru_sim.vap.words)")
+            b, t = word_ids.shape[:2]
+            w = self.word_encoder(word_ids, word_feats)  # (B, T, 2, D)
+            parts.append(w.transpose(1, 2).reshape(2 * b, t, -1))
         n_frames = {p.shape[1] for p in parts}
         if len(n_frames) != 1:
-            raise ValueError(f"audio gives {parts[0].shape[1]} frames but va has "
-                             f"{parts[-1].shape[1]}: they must cover the same frames")
-        return parts[0] if len(parts) == 1 else parts[0] + parts[1]
+            raise ValueError(f"the inputs cover {sorted(n_frames)} frames: audio, va and words "
+                             "must cover the same frames")
+        return sum(parts[1:], parts[0])
 
     def encode_faces(self, faces: Tensor, face_mask: Tensor | None) -> tuple[Tensor, Tensor]:
         """``(B, 2, K, ...)`` -> per-frame embeddings ``(2B, K, D)`` and presence ``(2B, K)``.
@@ -705,11 +732,13 @@ class MMVAP(nn.Module):
 
     def forward(self, audio: Tensor | None = None, va: Tensor | None = None,
                 faces: Tensor | None = None, face_mask: Tensor | None = None,
-                audio_mask: Tensor | None = None) -> MMVAPOutput:
+                audio_mask: Tensor | None = None, word_ids: Tensor | None = None,
+                word_feats: Tensor | None = None) -> MMVAPOutput:
         """Offline pass over whole chunks. ``audio_mask (B, 2, T)`` False = audio dropped (a
-        learned "no audio" vector replaces that frame's audio features)."""
-        _check_shapes(audio, va, faces, face_mask, self.config)
-        x = self.encode_frames(audio, va, audio_mask, faces, face_mask)
+        learned "no audio" vector replaces that frame's audio features). ``word_ids`` /
+        ``word_feats`` (``use_words`` only): ``haru_sim.vap.words.word_inputs`` per dialogue."""
+        _check_shapes(audio, va, faces, face_mask, self.config, word_ids, word_feats)
+        x = self.encode_frames(audio, va, audio_mask, faces, face_mask, word_ids, word_feats)
         if self.face_fusion is not None:
             if faces is None:
                 x = self.face_fusion(x, None, None, None)
@@ -725,13 +754,45 @@ class MMVAP(nn.Module):
         return self.output_heads(x)
 
 
+class WordEncoder(nn.Module):
+    """The lexical branch: ``word_ids (..., WORD_HISTORY)`` and ``word_feats (...,
+    WORD_FEATURES)`` -> ``(..., D)``, one frame at a time (no temporal mixing: what the words
+    say about time is in the features, and the transformer above mixes frames causally).
+
+    One embedding table per history slot (the last known word, the one before it), bucket 0
+    ("no word") fixed at zero, plus a linear map of the features.
+    """
+
+    causal = True
+
+    def __init__(self, dim: int, buckets: int):
+        super().__init__()
+        self.dim = dim
+        self.embed = nn.ModuleList(nn.Embedding(buckets, dim, padding_idx=0)
+                                   for _ in range(WORD_HISTORY))
+        self.feats = nn.Linear(WORD_FEATURES, dim)
+
+    def forward(self, word_ids: Tensor, word_feats: Tensor) -> Tensor:
+        x = self.feats(word_feats.float())
+        for h, table in enumerate(self.embed):
+            x = x + table(word_ids[..., h].long())
+        return x
+
+
 def _check_shapes(audio: Tensor | None, va: Tensor | None, faces: Tensor | None,
-                  face_mask: Tensor | None, c: MMVAPConfig) -> None:
+                  face_mask: Tensor | None, c: MMVAPConfig, word_ids: Tensor | None = None,
+                  word_feats: Tensor | None = None) -> None:
     """Name the argument and the expected layout instead of failing deep inside a layer."""
     if audio is not None and (audio.dim() != 3 or audio.shape[1] != 2):
         raise ValueError(f"audio must be (B, 2, n_samples), got {tuple(audio.shape)}")
     if va is not None and (va.dim() != 3 or va.shape[-1] != 2):
         raise ValueError(f"va must be (B, T, 2), got {tuple(va.shape)}")
+    if word_ids is not None and (word_ids.dim() != 4 or word_ids.shape[2:] != (2, WORD_HISTORY)):
+        raise ValueError(f"word_ids must be (B, T, 2, {WORD_HISTORY}), got {tuple(word_ids.shape)}")
+    if word_feats is not None and (word_feats.dim() != 4
+                                   or word_feats.shape[2:] != (2, WORD_FEATURES)):
+        raise ValueError(f"word_feats must be (B, T, 2, {WORD_FEATURES}), got "
+                         f"{tuple(word_feats.shape)}")
     if faces is not None and c.use_face:
         frame_dims = (1,) if c.face_branch == "features" else (2, 3)
         if faces.shape[1:2] != (2,) or faces.dim() - 3 not in frame_dims:

@@ -133,7 +133,8 @@ class StreamingMMVAP:
     @torch.no_grad()
     def step(self, audio_hop: Tensor | None = None, va_frame: Tensor | None = None,
              face: Tensor | None = None, face_present: Tensor | None = None,
-             audio_present: Tensor | None = None) -> FrameOutput:
+             audio_present: Tensor | None = None, word_ids: Tensor | None = None,
+             word_feats: Tensor | None = None) -> FrameOutput:
         """Advance by one model frame.
 
         ``audio_hop (2, hop)``: this frame's samples of A and B. ``va_frame (2,)``: voice
@@ -142,6 +143,9 @@ class StreamingMMVAP:
         ``(2, F)`` features), or
         ``(n, 2, ...)`` for several; ``face_present (2,)`` / ``(n, 2)`` bool, False = no face
         (its pixels are never read). ``audio_present (2,)`` bool, False = audio missing.
+        ``word_ids (2, WORD_HISTORY)`` / ``word_feats (2, WORD_FEATURES)``: this frame's row of
+        ``haru_sim.vap.words.word_inputs`` (variants with ``use_words`` only; the lexical branch
+        is per frame, so it needs no state here).
         """
         m, c = self.model, self.config
         parts = []
@@ -160,7 +164,12 @@ class StreamingMMVAP:
             v, self._va_state = m.va_encoder.step(
                 torch.as_tensor(va_frame, dtype=torch.float32).reshape(2), self._va_state)
             parts.append(v)
-        x = parts[0] if len(parts) == 1 else parts[0] + parts[1]
+        if m.word_encoder is not None:
+            if word_ids is None or word_feats is None:
+                raise ValueError("this MM-VAP variant reads words: pass word_ids and word_feats")
+            parts.append(m.word_encoder(torch.as_tensor(word_ids).reshape(2, -1),
+                                        torch.as_tensor(word_feats).reshape(2, -1)))
+        x = sum(parts[1:], parts[0])
 
         if m.face_fusion is not None:
             if face is not None:
@@ -232,7 +241,9 @@ class StreamingMMVAP:
 
 def stream_offline(streamer: StreamingMMVAP, audio: Tensor | None = None,
                    va: Tensor | None = None, faces: Tensor | None = None,
-                   face_mask: Tensor | None = None, n_frames: int | None = None) -> list[FrameOutput]:
+                   face_mask: Tensor | None = None, n_frames: int | None = None,
+                   word_ids: Tensor | None = None,
+                   word_feats: Tensor | None = None) -> list[FrameOutput]:
     """Feed one dialogue's offline arrays through ``streamer`` frame by frame.
 
     ``audio (2, n_samples)``, ``va (T, 2)``, ``faces (2, K, ...)``, ``face_mask (2, K)``; face
@@ -252,5 +263,7 @@ def stream_offline(streamer: StreamingMMVAP, audio: Tensor | None = None,
             if due:
                 face = faces[:, due].transpose(0, 1)
                 present = (None if face_mask is None else face_mask[:, due].transpose(0, 1))
-        outputs.append(streamer.step(hop, v, face, present))
+        words = ({} if word_ids is None else
+                 {"word_ids": word_ids[t], "word_feats": word_feats[t]})
+        outputs.append(streamer.step(hop, v, face, present, **words))
     return outputs

@@ -11,6 +11,8 @@
   ``lr``, ``epoch``), appended as training goes; on resume, lines after the checkpoint's step
   (written before the kill but not covered by a checkpoint) are dropped so the log matches the
   run.
+* ``model_step000300.pt`` ... every ``snapshot_every`` steps when set: the weights at that
+  step, loadable like the final model (the learning curve is computed from them).
 * ``model.pt``: the final model (``model.save_model``), with the training config in ``extra``.
 
 Batches: step ``s`` reads batch ``s mod n_batches`` of epoch ``s // n_batches``, in the chunk
@@ -49,19 +51,23 @@ from haru_sim.vap.data import (
     ChunkConfig,
     MMVAPChunks,
     collate_chunks,
+    collate_words,
     face_cue_columns,
 )
 from haru_sim.vap.loss import mmvap_loss
 from haru_sim.vap.model import MMVAP, MMVAPConfig, save_model
 
-__all__ = ["TrainConfig", "train", "train_variants", "load_dialogues", "CHECKPOINT", "FINAL_MODEL", "LOG"]
+__all__ = ["TrainConfig", "train", "train_variants", "load_dialogues", "CHECKPOINT", "FINAL_MODEL",
+           "LOG", "SNAPSHOT"]
 
 CHECKPOINT = "checkpoint.pt"
 FINAL_MODEL = "model.pt"
 LOG = "train_log.jsonl"
+SNAPSHOT = "model_step{step:06d}.pt"
 
 # Fields that do not change what a step computes: a resumed run may change them.
-_RESUMABLE_CHANGES = {"steps", "epochs", "checkpoint_every", "out_dir", "progress", "threads"}
+_RESUMABLE_CHANGES = {"steps", "epochs", "checkpoint_every", "snapshot_every", "out_dir",
+                      "progress", "threads"}
 
 
 @dataclass
@@ -94,6 +100,7 @@ class TrainConfig:
     epochs: float | None = None
     seed: int = 0
     checkpoint_every: int = 100
+    snapshot_every: int | None = None
     out_dir: str = "runs/mmvap"
     split: str = "train"
     face_input: str = "auto"
@@ -112,6 +119,8 @@ class TrainConfig:
             raise ConfigError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.checkpoint_every < 1:
             raise ConfigError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
+        if self.snapshot_every is not None and self.snapshot_every < 1:
+            raise ConfigError(f"snapshot_every must be >= 1 or null, got {self.snapshot_every}")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ConfigError(f"lr must be a finite number > 0, got {self.lr}")
         if self.lr_schedule not in ("cosine", "constant"):
@@ -132,7 +141,11 @@ class TrainConfig:
             raise ConfigError(f"grad_clip must be > 0 or null, got {self.grad_clip}")
         if self.face_input not in ("auto", "crops", "cues"):
             raise ConfigError(f"face_input must be 'auto', 'crops' or 'cues', got {self.face_input!r}")
-        self.model_config()  # validates the variant and the overrides now, not mid-run
+        mcfg = self.model_config()  # validates the variant and the overrides now, not mid-run
+        if mcfg.use_words and self.augment and mcfg.swap_p > 0:
+            raise ConfigError("the words variant trains with augment: false (the speaker swap "
+                              "does not swap the words; the model is speaker-symmetric, so the "
+                              "swap adds nothing to it)")
 
     def model_config(self) -> MMVAPConfig:
         return MMVAPConfig.variant(self.variant, source="model", **self.model)
@@ -224,7 +237,7 @@ def resume_state(ckpt_path: Path, trajectory: dict, model: torch.nn.Module,
         state = torch.load(ckpt_path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a checkpoint from elsewhere, or damaged
         raise ConfigError(f"{ckpt_path}: cannot read the training checkpoint ({exc})") from exc
-    if state.get("trajectory") != trajectory:
+    if not _same_run(state.get("trajectory"), trajectory):
         raise ConfigError(f"{ckpt_path}: checkpoint of a different training run (config "
                           "differs); use a new output folder")
     model.load_state_dict(state["model"])
@@ -234,6 +247,24 @@ def resume_state(ckpt_path: Path, trajectory: dict, model: torch.nn.Module,
     done = int(state["step"])
     _trim_log(log_path, done)
     return done
+
+
+def _same_run(saved: Any, trajectory: dict) -> bool:
+    """Whether a checkpoint's trajectory is this run's. A model option added to ``MMVAPConfig``
+    after the checkpoint was written is absent from it; the run is the same when that option
+    has its default value now (the default reproduces what the older code computed)."""
+    if saved == trajectory:
+        return True
+    if not isinstance(saved, dict) or set(saved) != set(trajectory):
+        return False
+    old, new = saved.get("resolved_model"), trajectory.get("resolved_model")
+    if not isinstance(old, dict) or not isinstance(new, dict) or not set(old) < set(new):
+        return False
+    defaults = MMVAPConfig().to_dict()
+    added = set(new) - set(old)
+    if any(k not in defaults or new[k] != defaults[k] for k in added):
+        return False
+    return {**saved, "resolved_model": {**old, **{k: new[k] for k in added}}} == trajectory
 
 
 def _trim_log(path: Path, done: int) -> None:
@@ -307,6 +338,16 @@ def _train(cfg: TrainConfig, data: str | Path | Sequence[Dialogue],
                       "augment_rng": aug_gen.get_state(), "trajectory": trajectory,
                       "train_config": cfg.to_dict()}, ckpt_path)
 
+    def snapshot(step: int) -> None:
+        # The weights as they are after ``step`` steps, loadable like the final model: the
+        # learning curve (validation loss and event F1 per snapshot) is computed from these.
+        path = out / SNAPSHOT.format(step=step)
+        model.eval()
+        save_model(model, path.with_name(path.name + ".tmp"),
+                   extra={"train_config": cfg.to_dict(), "steps": step, "variant": cfg.variant})
+        os.replace(path.with_name(path.name + ".tmp"), path)
+        model.train()
+
     last = min(total, stop_after) if stop_after is not None else total
     model.train()
     orders: dict[int, list[int]] = {}
@@ -320,14 +361,15 @@ def _train(cfg: TrainConfig, data: str | Path | Sequence[Dialogue],
                 if epoch not in orders:
                     orders = {epoch: dataset.epoch_order(cfg.seed, epoch)}
                 idx = orders[epoch][b * cfg.batch_size:(b + 1) * cfg.batch_size]
-                batch, frame_mask = collate_chunks([dataset[i] for i in idx])
+                items = [dataset[i] for i in idx]
+                batch, frame_mask = collate_chunks(items)
                 if cfg.augment:
                     batch = augment(batch, mcfg.face_drop_p, mcfg.audio_drop_p, mcfg.swap_p,
                                     mcfg.hop, aug_gen)
                 lr = _lr_at(step, total, cfg)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
-                output = model(**batch.model_inputs())
+                output = model(**batch.model_inputs(), **collate_words(items))
                 loss = mmvap_loss(output, batch.va, batch.labels, mu=mcfg.mu,
                                   frame_rate=mcfg.frame_hz, frame_mask=frame_mask)
                 optimizer.zero_grad(set_to_none=True)
@@ -341,6 +383,8 @@ def _train(cfg: TrainConfig, data: str | Path | Sequence[Dialogue],
                 log.flush()
                 bar.update(1)
                 bar.set_postfix(loss=f"{last_loss['total']:.3f}")
+                if cfg.snapshot_every and (step + 1) % cfg.snapshot_every == 0:
+                    snapshot(step + 1)
                 if (step + 1) % cfg.checkpoint_every == 0 or step + 1 == last:
                     checkpoint(step + 1)
     finally:

@@ -322,3 +322,26 @@ def test_cli_train_eval_annotate(tmp_path, dialogues, capsys):
     assert main(["vap", "annotate", "--corpus", str(corpus), "--model", str(tmp_path / "m.pt"),
                  "--out", str(ann)]) == 2
     assert "m.pt" in capsys.readouterr().err
+
+
+def test_a_checkpoint_from_before_a_new_model_option_resumes(tmp_path, dialogues):
+    """A checkpoint written before an MMVAPConfig option existed lacks it in its trajectory: it
+    resumes while the option keeps its default, and is refused once the run sets it."""
+    cfg = replace(tiny_config(tmp_path, variant="va", steps=4, checkpoint_every=2),
+                  augment=False)
+    train(cfg, dialogues[:2], stop_after=2)
+    ckpt = Path(cfg.out_dir) / CHECKPOINT
+    state = torch.load(ckpt, weights_only=True)
+    for key in ("use_words", "word_buckets", "word_delay_s"):
+        del state["trajectory"]["resolved_model"][key]
+    torch.save(state, ckpt)
+    assert train(cfg, dialogues[:2]).name == FINAL_MODEL
+    other = replace(cfg, out_dir=str(tmp_path / "b"))
+    train(other, dialogues[:2], stop_after=2)
+    ckpt = Path(other.out_dir) / CHECKPOINT
+    state = torch.load(ckpt, weights_only=True)
+    del state["trajectory"]["resolved_model"]["word_delay_s"]
+    torch.save(state, ckpt)
+    changed = replace(other, model={**other.model, "word_delay_s": 0.5})
+    with pytest.raises(ConfigError, match="different training run"):
+        train(changed, dialogues[:2])

@@ -191,6 +191,13 @@ class Lookahead:
         """The coming control step (a frame of :meth:`truth`)."""
         return self._task.step_index
 
+    @property
+    def recording_s(self) -> float:
+        """Where the recording is at the coming step, seconds since the window start (the
+        time base of the reset info's ``truth`` and its opportunities)."""
+        task = self._task
+        return task.recording_time - task.episode.start_s
+
     def truth(self) -> GroundTruth:
         """The scorer's ground truth of the episode if the robot says nothing more (class doc)."""
         task = self._task

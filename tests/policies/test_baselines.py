@@ -194,3 +194,128 @@ def test_ceiling_bounds_the_baselines_in_the_env(corpus2, response):
             assert ceiling["covered_opportunities"] == ceiling["opportunities"]
         opportunities += ceiling["opportunities"]
     assert opportunities > 0
+
+
+# --- the closed-loop ceiling on a hand-made episode -----------------------------------------
+
+#: A ends at 3.02 s, inside the 20 Hz frame [3.0, 3.05) it covers less than half of: the frames
+#: say the 3 s silence (an opportunity for B, the quieter) starts at 3.0 s, but A still speaks
+#: then. B speaks 6-9 s, A 9.5-12 s, a second 3 s silence (for B), B 15-18 s, A 18.5-22 s.
+_HAND = ([[0.5, 3.02], [9.5, 12.0], [18.5, 22.0]], [[6.0, 9.0], [15.0, 18.0]])
+
+
+@pytest.fixture(scope="module")
+def hand_made(tmp_path_factory) -> dict:
+    import dataclasses
+
+    from haru_sim.dialogue.corpus import Corpus, write_session
+    from tests.evaluation.conftest import env_helpers
+
+    helpers = env_helpers()
+    root = tmp_path_factory.mktemp("hand_made")
+    d = helpers.tiny_dialogue(0, "hand-0")
+    d = dataclasses.replace(d, va=tuple(np.array(s, float) for s in _HAND), events=[])
+    write_session(d, root / "corpus" / "hand-0")
+    corpus = Corpus.create(root / "corpus", ["hand-0"], seed=0, fractions=(1.0, 0.0, 0.0))
+    ann = helpers.write_fake_annotations(corpus, root / "annotations")
+    return {"root": str(root / "corpus"),
+            "overrides": {"episode_seconds": None, "physics": "kinematic",
+                          "motor_rate_hz": 20.0, "annotations": str(ann),
+                          "response": "closed_loop"}}
+
+
+class _TruthOnly:
+    """The ceiling without the environment's look-ahead: the recording's truth at the mapped
+    recording time (what the ceiling did before it had one)."""
+
+    name = "ceiling_truth_only"
+
+    def __init__(self):
+        self.policy = make_policy("ceiling")
+
+    def reset(self, seed=None):
+        self.policy.reset(seed)
+
+    def act(self, obs, info):
+        return self.policy.act(obs, {k: v for k, v in info.items() if k != "lookahead"})
+
+
+def _hand_run(hand_made, agent: str = "ceiling", policy=None):
+    from haru_sim.evaluation.runner import EpisodeRunner
+    from haru_sim.evaluation.spec import EpisodeSpec
+
+    spec = EpisodeSpec(agent=agent, dialogue_id="hand-0", corpus=hand_made["root"],
+                       split="train", env_overrides=hand_made["overrides"])
+    with EpisodeRunner(spec, policy=policy) as runner:
+        first = runner.info
+        runner.run()
+        return runner, first, runner.scores()
+
+
+def test_closed_loop_ceiling_prompts_only_where_the_judge_will_approve(hand_made):
+    runner, first, s = _hand_run(hand_made)
+    truth = first["truth"]
+    assert [(o.start, o.addressee) for o in truth.opportunities] == [(3.0, 1), (12.0, 1)]
+    # Every prompt appropriate, every opportunity covered: the first one a step late (at
+    # 3.0 s A still speaks, a barge-in), the second at its start.
+    assert s["interventions"] == s["appropriate"] == s["covered_opportunities"] == 2
+    assert s["inappropriate"] == 0 and s["opportunities"] == 2 and s["barge_ins"] == 0
+    starts = [iv.recording_s for iv in runner.final_info["timeline"].interventions]
+    # (after the answer's skip the steps no longer fall on the recording's 50 ms grid)
+    assert starts[0] == pytest.approx(3.05) and 12.0 <= starts[1] < 12.0 + DT
+    assert s["gaze_correctness"] > 0.9
+    # Without the look-ahead the same policy barges in at the frames' silence start.
+    _, _, old = _hand_run(hand_made, policy=_TruthOnly())
+    assert old["inappropriate"] >= 1 and old["barge_ins"] >= 1
+    assert old["covered_opportunities"] < s["covered_opportunities"]
+    # It covers at least what the baselines cover (gaze is not compared: each agent's prompts
+    # make a different simulated conversation).
+    for agent in ("reactive", "last_speaker", "mmvap"):
+        other = _hand_run(hand_made, agent)[2]
+        assert s["covered_opportunities"] >= other["covered_opportunities"], agent
+
+
+def test_lookahead_reads_what_the_scorer_will(hand_made):
+    """Silent from now on, the look-ahead's conversation is the one the scorer reads; a prompt
+    changes it (the answer re-times the recording) and the cache follows."""
+    from haru_sim.evaluation.runner import EpisodeRunner
+    from haru_sim.evaluation.spec import EpisodeSpec
+    from haru_sim.mediation.scoring import APPROPRIATE, INAPPROPRIATE
+
+    spec = EpisodeSpec(agent="reactive", dialogue_id="hand-0", corpus=hand_made["root"],
+                       split="train", env_overrides=hand_made["overrides"])
+    with EpisodeRunner(spec, policy=_Scripted({61: 2})) as runner:  # B addressed at 3.05 s
+        look = runner.info["lookahead"]
+        silent = look.truth().va.copy()
+        verdicts = {}
+        while not runner.done:
+            if look.step in (60, 61, 62):
+                verdicts[look.step] = look.prompt_verdict(1)
+            if look.step == 62:
+                after = look.truth().va.copy()
+            runner.step()
+        final = runner.final_info["timeline"].va
+        covered = runner.scores()["covered_opportunities"]
+    assert verdicts[60].outcome == INAPPROPRIATE and verdicts[60].reason == "speaking_at_start"
+    assert verdicts[61].outcome == APPROPRIATE and verdicts[61].covers
+    assert verdicts[61].opportunity == 0 and covered >= 1
+    assert verdicts[62] is None  # the robot speaks: a prompt would be ignored
+    np.testing.assert_array_equal(after, final)  # exact once nothing more is said
+    assert not np.array_equal(silent, final)  # the prompt (and its answer) changed it
+
+
+class _Scripted:
+    """Looks at A; prompts (contract intervention code) at the given steps."""
+
+    name = "scripted"
+
+    def __init__(self, prompts: dict[int, int]):
+        self.prompts = prompts
+
+    def reset(self, seed=None):
+        self.k = 0
+
+    def act(self, obs, info):
+        iv = self.prompts.get(self.k, 0)
+        self.k += 1
+        return np.array([0, iv])

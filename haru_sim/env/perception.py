@@ -53,7 +53,8 @@ future, calibrated from its simulated bin probabilities, the heuristic as stated
   ``p_silence`` = the product over the two of ``1 -`` their 0.3 s average (near 1 once both
   have been silent for about a second).
 - ``"calibrated"``: a simulated predictor of a chosen quality (``calibration``: a fitted point
-  of ``assets/mmvap/calibrated/``, e.g. one of the MM-VAP paper's rows or the quality ladder;
+  of ``assets/mmvap/calibrated/``, e.g. one of the MM-VAP paper's rows or the quality ladder,
+  or ``ladder:<q>``, the ladder at any quality ``q`` in [0, 1];
   :class:`CalibratedPerception`, :mod:`haru_sim.vap.calibrated`), its noise drawn per episode
   from the env's generator. It answers "how good must perception be?" without a trained model.
 
@@ -603,7 +604,9 @@ class VAOnlyPerception(Perception):
 class CalibratedPerception(Perception):
     """MM-VAP outputs of a chosen quality, simulated from the true future
     (:mod:`haru_sim.vap.calibrated`): ``calibration`` names a fitted point of
-    ``assets/mmvap/calibrated/`` (e.g. ``noxi_talknet``, ``quality_0.6``) or a JSON file.
+    ``assets/mmvap/calibrated/`` (e.g. ``noxi_talknet``, ``quality_0.6``), a JSON file, or
+    the quality ladder at any value, ``ladder:<q>`` with ``q`` in [0, 1] (e.g. ``ladder:0.65``;
+    0 = chance, 1 = the oracle).
     Every episode draws its own noise from the env's generator (same seed, same rows); the
     predictor's foresight is bounded by the point's lead time, beyond which it guesses from
     the history. ``p_now`` / ``p_future`` / ``p_bc`` come from the simulated bin probabilities
@@ -613,15 +616,13 @@ class CalibratedPerception(Perception):
 
     def __init__(self, calibration: str | Path | None, **kw: Any):
         super().__init__(**kw)
-        from haru_sim.vap.calibrated import DEFAULT_FRAME_RATE, CalibratedPoint, load_point
+        from haru_sim.vap.calibrated import DEFAULT_FRAME_RATE, resolve_calibration
 
         if calibration is None:
             raise ConfigError("perception='calibrated' needs calibration= (a point of "
-                              "assets/mmvap/calibrated, e.g. noxi_talknet, or a JSON file)",
-                              field="calibration")
-        text = str(calibration)
-        self.point = (CalibratedPoint.load(text) if text.endswith(".json")
-                      else load_point(text))
+                              "assets/mmvap/calibrated, e.g. noxi_talknet, a JSON file, or "
+                              "ladder:<q> with q in [0, 1])", field="calibration")
+        self.point = resolve_calibration(calibration)
         self.frame_hz = float(DEFAULT_FRAME_RATE)
 
     def _compute_rows(self, episode: Episode, rng: np.random.Generator) -> np.ndarray:

@@ -46,7 +46,7 @@ The noise model (:class:`NoiseModel`), per frame ``t`` and speaker ``s``
 
 All randomness comes from the ``numpy.random.Generator`` passed in: the same seed gives the same
 arrays. ``quality`` in ``[0, 1]`` maps to all knobs at once (:func:`ladder`: 0 = chance, 1 = the
-oracle). :func:`fit` searches that quality plus one noise scale for the near bins (0-1, read by
+oracle; ``calibration: ladder:<q>`` in an env config, :func:`resolve_calibration`). :func:`fit` searches that quality plus one noise scale for the near bins (0-1, read by
 S/H and BC-pred) and one for the far bins (2-3, read by S-pred) on Switchboard train calls so
 that the event scores, with thresholds tuned on those calls, match a target table; the result is
 stored as JSON (:class:`CalibratedPoint`) with the target's source, and :func:`main` is the
@@ -515,6 +515,47 @@ class CalibratedPoint:
         if not isinstance(data, Mapping):
             raise ConfigError(f"{path}: expected a JSON object", source=path)
         return cls.from_dict(data, str(path))
+
+
+#: ``calibration: ladder:<q>`` names the quality ladder at any ``q`` in [0, 1] (not only the
+#: shipped 0.1 steps).
+LADDER_PREFIX = "ladder:"
+
+
+def ladder_point(quality: float) -> CalibratedPoint:
+    """The quality ladder at ``quality`` as a point (``name`` ``ladder:<q>``, no target, no
+    fitted figures: measure them with :func:`report_point`)."""
+    model = ladder(quality)  # checks the range
+    q = float(quality)
+    return CalibratedPoint(name=f"{LADDER_PREFIX}{q:g}", model=model, quality=q, target={},
+                           source="the quality ladder (haru_sim.vap.calibrated.ladder), not a fit")
+
+
+def parse_ladder(text: str, option: str = "calibration") -> float | None:
+    """``q`` of ``"ladder:<q>"``; None for any other text (a point's name or a file). A ladder
+    text whose value is not a number in [0, 1] is a ConfigError naming ``option``."""
+    text = str(text).strip()
+    if not text.startswith(LADDER_PREFIX):
+        return None
+    value = text[len(LADDER_PREFIX):].strip()
+    try:
+        q = float(value)
+    except ValueError:
+        q = math.nan
+    if not math.isfinite(q) or not 0.0 <= q <= 1.0:
+        raise ConfigError(f"{option} {text!r}: the ladder's quality must be a number in [0, 1] "
+                          "(0 = chance, 1 = the oracle), e.g. ladder:0.6", field=option)
+    return q
+
+
+def resolve_calibration(spec: str | Path, option: str = "calibration") -> CalibratedPoint:
+    """The point a ``calibration`` setting names: ``ladder:<q>`` (:func:`ladder_point`), a JSON
+    file (``*.json``) or a shipped point's name (:func:`load_point`)."""
+    q = parse_ladder(str(spec), option)
+    if q is not None:
+        return ladder_point(q)
+    text = str(spec)
+    return CalibratedPoint.load(text) if text.endswith(".json") else load_point(text)
 
 
 def load_point(name: str, directory: str | Path | None = None) -> CalibratedPoint:

@@ -65,3 +65,24 @@ def test_calibrated_needs_a_known_point():
         HaruMediationEnv(perception="calibrated")
     with pytest.raises(ConfigError, match="no calibrated point 'nope'"):
         CalibratedPerception("nope")
+
+
+def test_the_ladder_is_reachable_from_the_env_config(tiny_corpus, tiny_annotations):
+    """``calibration: ladder:<q>`` runs the ladder at any quality; ladder:1 is quality_1.0."""
+    ep = Episode(_hand_dialogue(), 2.0, 6.0)
+    one, shipped = CalibratedPerception("ladder:1"), CalibratedPerception("quality_1.0")
+    one.reset(ep, np.random.default_rng(4))
+    shipped.reset(ep, np.random.default_rng(4))
+    np.testing.assert_array_equal(one.rows, shipped.rows)
+    mid = CalibratedPerception("ladder:0.65")
+    mid.reset(ep, np.random.default_rng(4))
+    assert not np.array_equal(mid.rows, one.rows)
+    env = HaruMediationEnv(corpus=str(tiny_corpus.root), annotations=str(tiny_annotations),
+                           episode_seconds=4.0, dialogue_id="tiny-0", perception="calibrated",
+                           calibration="ladder:0.65")
+    obs, _ = env.reset(seed=0)
+    assert np.all((obs[VAP] >= 0) & (obs[VAP] <= 1))
+    with pytest.raises(ConfigError, match="ladder:2.*must be a number in"):
+        HaruMediationEnv(corpus=str(tiny_corpus.root), annotations=str(tiny_annotations),
+                         episode_seconds=4.0, dialogue_id="tiny-0", perception="calibrated",
+                         calibration="ladder:2")

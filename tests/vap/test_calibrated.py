@@ -209,3 +209,19 @@ def test_the_haru_sim_command_runs_calibrate(capsys):
     assert "noxi_talknet" in out and "ladder" in out
     assert main(["vap", "calibrate", "fit", "--target", "nope"]) != 0
     assert "unknown calibration target 'nope'" in capsys.readouterr().err
+
+
+# ---- the ladder at any quality: calibration "ladder:<q>" ------------------------------------
+def test_ladder_text_resolves_to_the_ladder_at_that_quality():
+    point = C.resolve_calibration("ladder:0.65")
+    assert point.name == "ladder:0.65" and point.quality == 0.65
+    assert point.model == C.ladder(0.65)
+    assert C.resolve_calibration("ladder:1").model == C.NoiseModel.perfect()
+    assert C.parse_ladder("noxi_talknet") is None  # a point's name is no ladder text
+    assert C.resolve_calibration("noxi_talknet").name == "noxi_talknet"
+
+
+@pytest.mark.parametrize("bad", ["ladder:1.5", "ladder:-0.1", "ladder:abc", "ladder:", "ladder:nan"])
+def test_bad_ladder_values_are_config_errors_naming_the_option(bad):
+    with pytest.raises(ConfigError, match=r"calibration .*ladder's quality must be a number in \[0, 1\]"):
+        C.resolve_calibration(bad)

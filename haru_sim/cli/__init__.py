@@ -10,7 +10,7 @@ import sys
 from haru_sim.errors import HaruSimError
 
 # Module names under haru_sim.cli, each with register(subparsers).
-_GROUPS = ("demo", "robot", "corpus", "vap", "evaluate", "tune", "video", "rl")
+_GROUPS = ("demo", "robot", "corpus", "vap", "evaluate", "tune", "quality", "video", "rl")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -137,12 +137,19 @@ def add_window_options(p: argparse.ArgumentParser) -> None:
                    help="only the first N disjoint windows of each dialogue")
 
 
-def _common(p: argparse.ArgumentParser, out_default: str, split: str = "test") -> None:
+def add_run_options(p: argparse.ArgumentParser, *, out_default: str | None,
+                    split: str = "test", split_help: str | None = None,
+                    out_help: str | None = None) -> None:
+    """The options of every command that runs episodes over a split (evaluate, sweep, tune):
+    where (``--preset``, ``--corpus``, ``--split``, the windows), how (``--workers``,
+    ``--engine``, ``--set``), ``--out`` and ``--no-progress``; :func:`run_kwargs` reads them."""
     p.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
     p.add_argument("--corpus", default=None,
                    help="corpus folder, or swb:val / swb:train (default: the preset's)")
-    p.add_argument("--split", default=split, help=f"train, validation or test (default {split})")
-    p.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
+    p.add_argument("--split", default=split,
+                   help=split_help or f"train, validation or test (default {split})")
+    p.add_argument("--out", default=out_default,
+                   help=out_help or f"output folder (default {out_default})")
     p.add_argument("--workers", type=positive_int, default=1,
                    help="worker processes (spawn; default 1)")
     p.add_argument("--engine", default="local", choices=("local", "ray"),
@@ -153,6 +160,20 @@ def _common(p: argparse.ArgumentParser, out_default: str, split: str = "test") -
     p.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
                    help="environment parameter override (repeatable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _common(p: argparse.ArgumentParser, out_default: str, split: str = "test") -> None:
+    """:func:`add_run_options` under its former name (``haru_sim.cli.rl`` uses it)."""
+    add_run_options(p, out_default=out_default, split=split)
+
+
+def run_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The keywords of :func:`add_run_options`' options that evaluate, sweep and tune take
+    alike (``--out`` apart: each command has its own default)."""
+    return {"preset": args.preset, "corpus": args.corpus, "split": args.split,
+            "workers": args.workers, "overrides": parse_sets(args.sets),
+            "max_dialogues": args.max_dialogues, "progress": not args.no_progress,
+            "engine": args.engine, "windows": args.windows, "max_windows": args.max_windows}
 
 
 def register(subparsers) -> None:
@@ -166,7 +187,7 @@ def register(subparsers) -> None:
     e.add_argument("--bound", default=None,
                    help="one of --agents: the upper bound whose headroom over the baseline "
                         "each agent's share is of (default: ceiling when evaluated)")
-    _common(e, "out/evaluate")
+    add_run_options(e, out_default="out/evaluate")
     e.set_defaults(func=_evaluate)
 
     s = subparsers.add_parser("sweep", help="threshold trade-off and perception-latency curves")
@@ -189,7 +210,7 @@ def register(subparsers) -> None:
                    help="recalls to compare the families at (default: the top of the range "
                         "they share)")
     # Curves choose operating points: they are drawn on validation; only the final table reads test.
-    _common(s, "out/sweep", split="validation")
+    add_run_options(s, out_default="out/sweep", split="validation")
     s.set_defaults(func=_sweep)
 
 
@@ -212,12 +233,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         if args.baseline not in names:
             raise ConfigError(f"--baseline {args.baseline!r} is not one of the evaluated agents "
                               f"{names} (--agents)", field="--baseline")
-    result = evaluate(agents, preset=args.preset, corpus=args.corpus, split=args.split,
-                      seeds=seeds, out_dir=args.out, workers=args.workers,
-                      overrides=parse_sets(args.sets), max_dialogues=args.max_dialogues,
-                      baseline=args.baseline, progress=not args.no_progress,
-                      engine=args.engine, windows=args.windows, max_windows=args.max_windows,
-                      bound=args.bound)
+    result = evaluate(agents, seeds=seeds, out_dir=args.out, baseline=args.baseline,
+                      bound=args.bound, **run_kwargs(args))
     print(result.markdown())
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0
@@ -231,16 +248,13 @@ def _sweep(args: argparse.Namespace) -> int:
     reactive_thresholds = _floats(args.reactive_thresholds, "--reactive-thresholds")
     latencies = _floats(args.latencies, "--latencies")
     result = sw.sweep(
-        preset=args.preset, corpus=args.corpus, split=args.split, seeds=_ints(args.seeds),
-        out_dir=args.out, workers=args.workers, overrides=parse_sets(args.sets),
-        reactive=reactive, mediator=mediator,
+        seeds=_ints(args.seeds), out_dir=args.out, reactive=reactive, mediator=mediator,
         reactive_thresholds=reactive_thresholds or sw.REACTIVE_THRESHOLDS,
         mediator_thresholds=_floats(args.mediator_thresholds, "--mediator-thresholds"),
         mediator_param=args.mediator_param,
         latencies=latencies if latencies is not None else sw.LATENCIES,
-        max_dialogues=args.max_dialogues, progress=not args.no_progress, engine=args.engine,
-        windows=args.windows, max_windows=args.max_windows, families=args.families,
-        matched_recalls=_floats(args.matched_recall, "--matched-recall"))
+        families=args.families, matched_recalls=_floats(args.matched_recall, "--matched-recall"),
+        **run_kwargs(args))
     for row in result.tradeoff:
         print(f"{row['agent']:>10} {row['param']}={row['threshold']:<5g} "
               f"latency={_f(row['intervention_latency_s'])} inappropriate={_f(row['inappropriate_rate'])} "

@@ -21,14 +21,7 @@ import argparse
 import shlex
 import sys
 
-from haru_sim.cli.evaluate import (
-    _f,
-    _ints,
-    add_window_options,
-    one_agent,
-    parse_sets,
-    positive_int,
-)
+from haru_sim.cli.evaluate import _f, _ints, add_run_options, one_agent, run_kwargs
 from haru_sim.errors import ConfigError
 
 
@@ -55,11 +48,6 @@ def parse_space(items: list[str] | None) -> dict[str, list]:
 def register(subparsers) -> None:
     t = subparsers.add_parser("tune", help="tune an agent's parameters on the validation split")
     t.add_argument("--agent", required=True, help="agent preset (agents/<name>.yaml) or YAML path")
-    t.add_argument("--preset", default="default", help="environment preset (envs/<name>.yaml)")
-    t.add_argument("--corpus", default=None,
-                   help="corpus folder, or swb:val / swb:train (default: the preset's)")
-    t.add_argument("--split", default="validation",
-                   help="validation (default) or train; test is refused")
     t.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (default 0,1,2)")
     t.add_argument("--objective", default="gaze_correctness",
                    help="a metric, or a weighted sum such as "
@@ -71,19 +59,11 @@ def register(subparsers) -> None:
     t.add_argument("--space", dest="space", action="append", default=[],
                    metavar="NAME=V1,V2", help="search values of one parameter (repeatable; "
                                               "given, these are the whole space)")
-    t.add_argument("--out", default=None, help="output folder (default out/tune/<agent>)")
     t.add_argument("--write", default=None,
                    help="where to write the tuned preset (default <out>/<agent>_tuned.yaml)")
-    t.add_argument("--workers", type=positive_int, default=1,
-                   help="worker processes (spawn; default 1)")
-    t.add_argument("--engine", default="local", choices=("local", "ray"),
-                   help="local process pool (default) or Ray tasks")
-    t.add_argument("--max-dialogues", type=positive_int, default=None,
-                   help="only the first N dialogues of the split")
-    add_window_options(t)
-    t.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
-                   help="environment parameter override (repeatable)")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_options(t, out_default=None, split="validation",
+                    split_help="validation (default) or train; test is refused",
+                    out_help="output folder (default out/tune/<agent>)")
     t.set_defaults(func=_tune)
 
 
@@ -95,13 +75,9 @@ def _tune(args: argparse.Namespace) -> int:
     objective = parse_objective(args.objective, args.constraints)
     out = args.out or f"out/tune/{agent.replace('/', '_')}"
     command = shlex.join(["haru-sim", *sys.argv[1:]]) if sys.argv[1:] else None
-    result = tune(agent, preset=args.preset, corpus=args.corpus, split=args.split,
-                  seeds=_ints(args.seeds), out_dir=out, objective=objective,
-                  space=parse_space(args.space) or None, write=args.write,
-                  workers=args.workers, overrides=parse_sets(args.sets),
-                  max_dialogues=args.max_dialogues, progress=not args.no_progress,
-                  engine=args.engine, command=command, windows=args.windows,
-                  max_windows=args.max_windows)
+    result = tune(agent, seeds=_ints(args.seeds), out_dir=out, objective=objective,
+                  space=parse_space(args.space) or None, write=args.write, command=command,
+                  **run_kwargs(args))
     for t in result.trials:
         params = " ".join(f"{k}={v}" for k, v in t.params.items())
         metrics = " ".join(f"{k}={_f(v)}" + (f" ({t.counts[k][0]:g}/{t.counts[k][1]:g})"

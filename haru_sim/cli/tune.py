@@ -88,5 +88,8 @@ def _tune(args: argparse.Namespace) -> int:
         print(f"no feasible trial ({objective.describe()}); no preset written")
         return 1
     print(f"best: trial {result.best.index} {result.best.params} objective={result.best.value:.4f}")
+    for name, side in result.provenance["best_at_grid_edge"].items():
+        print(f"note: {name}={result.best.params[name]} is the {side} value searched"
+              + ("" if "physical" in side else "; widen --space to see past it"))
     print("wrote " + ", ".join(str(p) for p in result.paths.values()))
     return 0

@@ -40,6 +40,7 @@ import dataclasses
 import datetime as _dt
 import itertools
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -69,17 +70,20 @@ RESULTS = "tune_results.jsonl"
 TRIALS = "trials.jsonl"
 
 #: The documented search grid of each scripted policy: the parameters that decide its
-#: trade-offs (values around the shipped presets'). ``oracle`` shares the mediator's.
+#: trade-offs (values around the shipped presets'), wide enough that the tuned values found so
+#: far lie inside, not at an edge, except where the edge is physical: a hangover of 0 s (the
+#: gaze follows the first frame of voice activity) cannot go lower. ``oracle`` shares the
+#: mediator's. :func:`grid_edges` names a best value at an edge; ``tune`` records it.
 _MEDIATOR_GRID: dict[str, tuple[Any, ...]] = {
-    "hangover_s": (0.1, 0.2, 0.3),
+    "hangover_s": (0.05, 0.1, 0.2, 0.3),
     "shift_threshold": (0.6, 0.7, 0.8),
-    "silence_s": (0.8, 1.2, 1.6),
+    "silence_s": (0.4, 0.8, 1.2, 1.6),
     "quiet_max_p_now": (0.6, 0.7, 0.8),
 }
 GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
-    "reactive": {"hangover_s": (0.05, 0.1, 0.2, 0.3),
-                 "silence_threshold_s": (1.0, 1.5, 2.0, 2.5)},
-    "last_speaker": {"silence_threshold_s": (None, 1.0, 1.5, 2.0, 2.5)},
+    "reactive": {"hangover_s": (0.0, 0.05, 0.1, 0.2, 0.3),
+                 "silence_threshold_s": (0.5, 1.0, 1.5, 2.0, 2.5)},
+    "last_speaker": {"silence_threshold_s": (None, 0.5, 1.0, 1.5, 2.0, 2.5)},
     "mmvap": _MEDIATOR_GRID,
     "oracle": _MEDIATOR_GRID,
     # The bound is tuned too: how far ahead its head must read depends on the head's speed.
@@ -293,6 +297,33 @@ def search_space(agent_policy: str, config: Any, space: Mapping[str, Sequence[An
     return grid
 
 
+#: Values a parameter cannot go below (or above): a best value there is no grid edge to widen.
+PHYSICAL_LIMITS: dict[str, tuple[float, float]] = {"hangover_s": (0.0, math.inf),
+                                                   "lead_s": (0.0, math.inf)}
+
+
+def grid_edges(params: Mapping[str, Any], space: Mapping[str, Sequence[Any]]) -> dict[str, str]:
+    """The parameters whose value in ``params`` is the lowest or highest number their grid in
+    ``space`` searched (of at least two): ``{name: "lowest" | "highest"}``, with
+    ``" (physical limit)"`` added where the value is a limit of :data:`PHYSICAL_LIMITS`, which
+    no wider grid could pass. A value at an edge may have a better one beyond it."""
+    out = {}
+    for name, value in params.items():
+        numbers = sorted({float(v) for v in space.get(name, ()) if isinstance(v, (int, float))
+                          and not isinstance(v, bool)})
+        if len(numbers) < 2 or not isinstance(value, (int, float)) or isinstance(value, bool):
+            continue
+        side = ("lowest" if float(value) == numbers[0] else
+                "highest" if float(value) == numbers[-1] else None)
+        if side is None:
+            continue
+        lo, hi = PHYSICAL_LIMITS.get(name, (-math.inf, math.inf))
+        if float(value) == (lo if side == "lowest" else hi):
+            side += " (physical limit)"
+        out[name] = side
+    return out
+
+
 def _grid(space: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     names = list(space)
     return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*space.values())]
@@ -365,6 +396,8 @@ def tune(agent: str, preset: str = "default", corpus: str | None = None,
         "feasible_trials": sum(t.value is not None for t in trials),
         "best_value": None if best is None else best.value,
         "best_params": None if best is None else best.params,
+        # best values at the edge of the searched grid: a better one may lie beyond
+        "best_at_grid_edge": None if best is None else grid_edges(best.params, grid),
         "best_metrics": None if best is None else best.metrics,
         # numerator and denominator of each ratio of the best trial, over its episodes
         "best_counts": None if best is None else best.counts,

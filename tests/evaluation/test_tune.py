@@ -122,6 +122,20 @@ def fake_episode(resolved) -> dict:
             "seed": s.seed, "tag": s.tag, "agent_params": s.agent_params, "scores": scores}
 
 
+def test_grid_edges_name_best_values_a_wider_grid_might_beat():
+    from haru_sim.evaluation.tune import grid_edges
+
+    space = {"hangover_s": [0.0, 0.05, 0.1], "silence_threshold_s": [1.0, 1.5, 2.0],
+             "silence_s": [0.4, 0.8], "single": [3.0], "flag": [None, 1.0]}
+    assert grid_edges({"hangover_s": 0.0, "silence_threshold_s": 1.5}, space) == {
+        "hangover_s": "lowest (physical limit)"}
+    assert grid_edges({"silence_threshold_s": 2.0, "silence_s": 0.4, "single": 3.0,
+                       "flag": None}, space) == {"silence_threshold_s": "highest",
+                                                 "silence_s": "lowest"}
+    # The documented grids hold the values tuned so far inside them.
+    assert grid_edges({"hangover_s": 0.05, "silence_threshold_s": 1.0}, GRIDS["reactive"]) == {}
+
+
 def test_grid_search_writes_the_tuned_preset_with_provenance(tmp_path):
     CALLS.clear()
     space = {"hangover_s": [0.05, 0.1, 0.3], "silence_threshold_s": [1.0, 1.5, 2.0]}
@@ -142,6 +156,7 @@ def test_grid_search_writes_the_tuned_preset_with_provenance(tmp_path):
     assert prov["objective"] == "gaze_correctness" and prov["best_value"] == pytest.approx(0.905)
     assert prov["search_space"] == space and prov["trials"] == 9 and prov["dialogues"] == ["d1", "d2"]
     assert prov["command"] == "haru-sim tune --agent reactive" and prov["date"]
+    assert prov["best_at_grid_edge"] == {"silence_threshold_s": "lowest"}  # 1.0 of 1.0-2.0
     assert preset.config().hangover_s == 0.1
     rows = [json.loads(x) for x in (tmp_path / "run" / "trials.jsonl").read_text().splitlines()]
     assert len(rows) == 9 and rows[0]["param:hangover_s"] == 0.05

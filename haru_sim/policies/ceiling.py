@@ -52,7 +52,7 @@ _EPS = 1e-6
 class CeilingConfig:
     #: Seconds ahead the expected gaze is read (the head's travel time).
     lead_s: float = 0.45
-    #: Prompt at every opportunity's start (False: gaze only).
+    #: Prompt in every opportunity the judge would approve (False: gaze only).
     prompt: bool = True
     dt_s: float = 0.05  # control period, used only when info carries no "time"
 

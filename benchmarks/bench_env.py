@@ -4,8 +4,10 @@
 
 Prints, measured in this one run on this machine, without rendering:
 - environment steps per second with precomputed perception (and oracle), for the default motor
-  loop (MuJoCo servos, 100 Hz motor ticks) and the speed options (20 Hz motor ticks; the
-  kinematic motor model), random actions drawn beforehand, resets included (60 s episodes);
+  loop (MuJoCo servos, 100 Hz motor ticks, 10 ms physics steps), the same servos at the MJCF's
+  2 ms step (the reference the default is checked against, and the default before), and the
+  speed options (20 Hz motor ticks; the kinematic motor model), random actions drawn
+  beforehand, resets included (60 s episodes);
 - each of those open loop (the recording replayed as it was) and closed loop (the people
   respond to the robot, the default), and the ratio closed / open (target: at least 0.8);
 - the same for Gymnasium's Reacher-v5 in the same run, and the ratio (target for the default
@@ -14,6 +16,9 @@ Prints, measured in this one run on this machine, without rendering:
   kinematic motors) at N = 1, 8 and 64, open and closed loop, at 100 and 20 Hz motor ticks:
   environment steps per second summed over the N sub-environments, and the ratio to
   Reacher-v5's single env (target at N = 64: at least 10);
+- the two targets side by side, from the same measurements: the single env in the default
+  mode over Reacher-v5 (target 0.5) and the vector env at N = 64 over Reacher-v5's single env
+  (target 10), open and closed loop;
 - the real-time factor of the live-model mode (seconds of compute per second of dialogue) with
   a default-size, untrained audio+face MMVAPConfig model (timing only), on one torch thread,
   open and closed loop.
@@ -151,6 +156,8 @@ def main() -> None:
         common = dict(corpus=str(corpus), annotations=str(ann), episode_seconds=60.0)
         variants = [
             ("precomputed, MuJoCo servos, 100 Hz motor (default)", dict()),
+            ("precomputed, MuJoCo servos at the MJCF's 2 ms step (reference), 100 Hz motor",
+             dict(physics_timestep_s=0.002)),
             ("precomputed, MuJoCo servos, 20 Hz motor", dict(motor_rate_hz=20.0)),
             ("precomputed, kinematic motors, 100 Hz motor", dict(physics="kinematic")),
             ("precomputed, kinematic motors, 20 Hz motor",
@@ -200,6 +207,19 @@ def main() -> None:
         for n_envs, motor_hz, response, (wall, cpu) in vector_rows:
             print(f"| {n_envs} | {motor_hz:.0f} Hz | {response.replace('_', ' ')} | {wall:,.0f} | "
                   f"{cpu:,.0f} | {wall / reacher_wall:.2f} | {cpu / reacher_cpu:.2f} |")
+
+        print("\n## Targets (CPU-time ratios of this run; wall-clock ratios in the tables above)")
+        print("| figure | x Reacher-v5 (CPU time) | x Reacher-v5 (wall) | target |")
+        print("|---|---|---|---|")
+        for i, response in enumerate(("open loop", "closed loop")):
+            wall, cpu = rows[i][1]
+            print(f"| single env, default mode (MuJoCo servos, 100 Hz motor), {response} / "
+                  f"Reacher-v5 | {cpu / reacher_cpu:.2f} | {wall / reacher_wall:.2f} | 0.5 |")
+        for n_envs, motor_hz, response, (wall, cpu) in vector_rows:
+            if n_envs == 64 and motor_hz == 100.0:
+                print(f"| vector env N = 64 (100 Hz motor), {response.replace('_', ' ')} / "
+                      f"Reacher-v5 single env | {cpu / reacher_cpu:.2f} | "
+                      f"{wall / reacher_wall:.2f} | 10 |")
 
         if args.skip_live:
             return

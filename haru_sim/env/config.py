@@ -28,7 +28,7 @@ from haru_sim.errors import ConfigError
 from haru_sim.mediation.scoring import ScoringConfig
 from haru_sim.paths import ASSETS_DIR, ENVS_DIR, REPO_ROOT
 
-PHYSICS_TIMESTEP = 0.002  # the MJCF's timestep; control and motor periods must be multiples
+PHYSICS_TIMESTEP = 0.002  # the MJCF's timestep: the reference the default's tolerance is against
 PERCEPTION_MODES = ("precomputed", "live", "oracle", "va_only", "calibrated")
 OBS_MODES = ("box", "dict")
 ACTION_MODES = ("multidiscrete", "discrete", "joint")
@@ -56,7 +56,10 @@ class EnvConfig:
     trimmed on every side before a face counts as in view).
     Robot: ``control_hz``, ``motor_speed_scale``, ``motor_rate_hz`` (100 Hz, or 20 Hz for speed),
     ``physics`` ("mujoco" dynamics, or "kinematic": joints set to the ramped setpoints, no
-    dynamics; faster), ``gaze_tolerance_deg``.
+    dynamics; faster), ``physics_timestep_s`` (MuJoCo's timestep, 10 ms: one physics step per
+    100 Hz motor tick; 0.002 is the MJCF's reference, which the 10 ms servos follow within the
+    tolerances of ``haru_sim.env.physics``; motor ticks and the control period must be whole
+    physics steps), ``gaze_tolerance_deg``.
     Task: ``intervention_s``, ``scoring`` (other :class:`ScoringConfig` fields), the reward
     weights ``reward_*`` (:mod:`haru_sim.env.reward`: terms, scales, defaults).
     People: ``response`` ("closed_loop": the people respond to the robot by the rules of
@@ -90,6 +93,7 @@ class EnvConfig:
     motor_speed_scale: float = 1.0
     motor_rate_hz: float = 100.0
     physics: str = "mujoco"
+    physics_timestep_s: float = 0.01
     gaze_tolerance_deg: float = 5.0
     intervention_s: float = 1.0
     scoring: dict = field(default_factory=dict)
@@ -122,7 +126,7 @@ class EnvConfig:
 
     @property
     def physics_steps_per_control(self) -> int:
-        return int(round(self.dt / PHYSICS_TIMESTEP))
+        return int(round(self.dt / self.physics_timestep_s))
 
     def scoring_config(self) -> ScoringConfig:
         """The scorer's parameters: ``scoring`` type-checked, with ``intervention_s``."""
@@ -169,11 +173,15 @@ class EnvConfig:
         choice("split", SPLITS)
         choice("response", RESPONSE_MODES)
         self.response_config()  # types and ranges now, not at the first reset
-        if not self.control_hz > 0 or not _whole(self.dt / PHYSICS_TIMESTEP):
+        step = self.physics_timestep_s
+        if not 0 < step <= 0.05:
+            raise ConfigError(f"physics_timestep_s must be in (0, 0.05], got {step}",
+                              field="physics_timestep_s")
+        if not self.control_hz > 0 or not _whole(self.dt / step):
             raise ConfigError(f"control_hz={self.control_hz}: the control period must be a whole "
-                              f"number of {PHYSICS_TIMESTEP * 1000:g} ms physics steps")
+                              f"number of {step * 1000:g} ms physics steps")
         tick = 1.0 / self.motor_rate_hz if self.motor_rate_hz > 0 else math.inf
-        if not (_whole(tick / PHYSICS_TIMESTEP) and _whole(self.dt / tick)):
+        if not (_whole(tick / step) and _whole(self.dt / tick)):
             raise ConfigError(f"motor_rate_hz={self.motor_rate_hz}: a motor tick must be a whole "
                               f"number of physics steps and the control period ({self.dt:g} s) a "
                               "whole number of ticks (at 20 Hz control: 20 or 100 Hz)")

@@ -19,6 +19,14 @@ perceived voice activity is known in advance). Columns, in :data:`COLUMNS` order
   previous frame) in the last ``window_s``, per minute, with the same divisor.
 
 Voice activity counts as active where it is ``>= 0.5`` (a perceived probability is thresholded).
+
+**History.** An episode's window rarely starts at the dialogue's start. Both the tracker
+(:meth:`InteractionTracker.prime`) and :func:`interaction_stats` (``history=``) take the
+frames before the first one, so the statistics at the window's first frame are those of the
+whole conversation so far (a 60 s share, the floor holder, a silence that began before the
+window), as the scorer's ``GroundTruth(history=)`` counts opportunities. The environment
+passes the recording's voice activity before the window (:func:`history_frames`): nothing
+was perceived before the episode began.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from haru_sim.dialogue.model import Dialogue, segments_to_frames
 from haru_sim.mediation.contract import INTERACTION_BLOCK, NEUTRAL_STATS
 
 #: The statistics' names: the first columns of the contract's interaction block.
@@ -65,6 +74,36 @@ class InteractionTracker:
         self._holder = -1
         self._silence = 0
         self._both_prev = False
+
+    def prime(self, history: np.ndarray | None) -> None:
+        """Reset, then take ``history`` ``(h, 2)`` (activity or probabilities) as the frames
+        already seen: the state :meth:`add` would reach over them, set with array operations
+        (a dialogue's minutes before the window cost a few array passes, not a loop)."""
+        self.reset()
+        if history is None or len(history) == 0:
+            return
+        act = _active(history)
+        h, w = len(act), self._window
+        speech = act.astype(np.int64)
+        acq, ovl, holder = _acquisitions(act, self._take)
+        last = slice(max(0, h - w), h)
+        slots = np.arange(last.start, h) % w  # where add() put each of the last w frames
+
+        def ring(col: np.ndarray) -> list[int]:
+            buf = np.zeros(w, np.int64)
+            buf[slots] = col[last]
+            return buf.tolist()
+
+        self._speech_a, self._speech_b = ring(speech[:, 0]), ring(speech[:, 1])
+        self._acq_a, self._acq_b, self._ovl = ring(acq[:, 0]), ring(acq[:, 1]), ring(ovl)
+        self._sums = [int(speech[last, 0].sum()), int(speech[last, 1].sum()),
+                      int(acq[last, 0].sum()), int(acq[last, 1].sum()), int(ovl[last].sum())]
+        self._t = h
+        alone = act & ~act[:, ::-1]
+        self._run = [int(_run_lengths(alone[:, 0])[-1]), int(_run_lengths(alone[:, 1])[-1])]
+        self._holder = holder
+        self._silence = int(_run_lengths(~act.any(axis=1))[-1])
+        self._both_prev = bool(act[-1, 0] and act[-1, 1])
 
     def update(self, va_frame) -> np.ndarray:
         """Add one frame (``(2,)`` activity or probabilities); return the ``(6,)`` row."""
@@ -113,20 +152,71 @@ class InteractionTracker:
                          self._silence / c.frame_rate, s[4] / elapsed_min], dtype=np.float32)
 
 
-def interaction_stats(va: np.ndarray, config: InteractionConfig | None = None) -> np.ndarray:
-    """``(n, 6)`` float32: the rows :class:`InteractionTracker` gives over ``va`` ``(n, 2)``,
-    computed with array operations (the environment calls this at every reset)."""
+def interaction_stats(va: np.ndarray, config: InteractionConfig | None = None, *,
+                      history: np.ndarray | None = None) -> np.ndarray:
+    """``(n, 6)`` float32: the rows :class:`InteractionTracker` gives over ``va`` ``(n, 2)``
+    (after :meth:`~InteractionTracker.prime` with ``history`` ``(h, 2)``, the frames before
+    ``va``), computed with array operations (the environment calls this at every reset)."""
     c = config or InteractionConfig()
     w = max(1, int(round(c.window_s * c.frame_rate)))
     take = max(1, int(round(c.floor_take_s * c.frame_rate)))
-    act = np.asarray(va) >= 0.5
-    n = len(act)
+    n = len(va)
     out = np.zeros((n, len(COLUMNS)), dtype=np.float32)
     if n == 0:
         return out
+    past = np.zeros((0, 2), bool) if history is None or len(history) == 0 else _active(history)
+    h = len(past)
+    act = np.concatenate([past, _active(va)]) if h else _active(va)
+    acq = _acquisitions(act, take)[0]
+    both = act[:, 0] & act[:, 1]
+    ovl = both & ~np.concatenate([[False], both[:-1]])
+
+    def windowed(x: np.ndarray) -> np.ndarray:
+        csum = np.cumsum(x, axis=0)
+        lagged = np.zeros_like(csum)
+        lagged[w:] = csum[:-w]
+        return (csum - lagged)[h:]
+
+    speech = windowed(act.astype(np.int64))
+    spoken = speech.sum(axis=1)
+    safe = np.maximum(spoken, 1)
+    out[:, 0] = np.where(spoken > 0, speech[:, 0] / safe, 0.5)
+    out[:, 1] = np.where(spoken > 0, speech[:, 1] / safe, 0.5)
+    seen = np.arange(h + 1, h + n + 1)
+    elapsed_min = np.maximum(np.minimum(seen, w) / c.frame_rate, c.min_rate_s) / 60
+    acq_w = windowed(acq)
+    out[:, 2] = acq_w[:, 0] / elapsed_min
+    out[:, 3] = acq_w[:, 1] / elapsed_min
+    out[:, 4] = _run_lengths(~act.any(axis=1))[h:] / c.frame_rate
+    out[:, 5] = windowed(ovl.astype(np.int64)) / elapsed_min
+    return out
+
+
+def history_frames(dialogue: Dialogue, start_s: float, frame_rate: float) -> np.ndarray:
+    """``(h, 2)`` float32: the recording's voice activity before ``start_s`` at
+    ``frame_rate`` (the frames of ``dialogue.window(0, start_s).va_frames(frame_rate)``,
+    without windowing the rest of the dialogue)."""
+    h = max(0, int(round(start_s * frame_rate)))
+    if h == 0:
+        return np.zeros((0, 2), np.float32)
+    return np.stack([segments_to_frames(seg, h, frame_rate) for seg in dialogue.va],
+                    axis=1).astype(np.float32)
+
+
+def _active(va: np.ndarray) -> np.ndarray:
+    va = np.asarray(va)
+    if va.ndim != 2 or va.shape[1] != 2:
+        raise ValueError(f"voice activity must be (n, 2), got {va.shape}")
+    return va >= 0.5
+
+
+def _acquisitions(act: np.ndarray, take: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(acquisitions (n, 2) int64, overlap onsets (n,) bool, the floor holder after the last
+    frame (-1: nobody yet))`` of the activity ``act`` (the tracker's floor rule)."""
+    n = len(act)
     alone = act & ~act[:, ::-1]
-    # Floor acquisitions: the frames where a solo run reaches `take` frames; the holder changes
-    # only there, so a short sequential pass over those candidate frames is enough.
+    # The holder changes only where a solo run reaches `take` frames, so a short sequential
+    # pass over those candidate frames is enough.
     acq = np.zeros((n, 2), dtype=np.int64)
     candidates = []
     for k in (0, 1):
@@ -138,26 +228,8 @@ def interaction_stats(va: np.ndarray, config: InteractionConfig | None = None) -
             holder = k
             acq[t, k] = 1
     both = act[:, 0] & act[:, 1]
-    ovl = both & ~np.concatenate([[False], both[:-1]])
-
-    def windowed(x: np.ndarray) -> np.ndarray:
-        csum = np.cumsum(x, axis=0)
-        lagged = np.zeros_like(csum)
-        lagged[w:] = csum[:-w]
-        return csum - lagged
-
-    speech = windowed(act.astype(np.int64))
-    spoken = speech.sum(axis=1)
-    safe = np.maximum(spoken, 1)
-    out[:, 0] = np.where(spoken > 0, speech[:, 0] / safe, 0.5)
-    out[:, 1] = np.where(spoken > 0, speech[:, 1] / safe, 0.5)
-    elapsed_min = np.maximum(np.minimum(np.arange(1, n + 1), w) / c.frame_rate, c.min_rate_s) / 60
-    acq_w = windowed(acq)
-    out[:, 2] = acq_w[:, 0] / elapsed_min
-    out[:, 3] = acq_w[:, 1] / elapsed_min
-    out[:, 4] = _run_lengths(~act.any(axis=1)) / c.frame_rate
-    out[:, 5] = windowed(ovl.astype(np.int64)) / elapsed_min
-    return out
+    ovl = both & ~np.concatenate([[False], both[:-1]]) if n else both
+    return acq, ovl, holder
 
 
 def _run_lengths(x: np.ndarray) -> np.ndarray:

@@ -234,10 +234,12 @@ class HaruMediationEnv(gym.Env, EzPickle):
     ``render_mode`` (None or "rgb_array"), and any field of
     :class:`haru_sim.env.config.EnvConfig`, which override the preset: ``corpus``, ``split``,
     ``dialogue_id``, ``episode_seconds``, ``swb_limit``, ``perception``, ``annotations``,
-    ``model``, ``calibration`` (perception="calibrated": a point of assets/mmvap/calibrated), ``torch_threads``, ``control_hz`` (20; the period must be whole 2 ms physics steps),
+    ``model``, ``calibration`` (perception="calibrated": a point of assets/mmvap/calibrated), ``torch_threads``, ``control_hz`` (20; the period must be whole physics steps),
     ``perception_latency_s``, ``audio_snr_db``, ``face_dropout``, ``av_desync_s``,
     ``face_view_margin``, ``motor_speed_scale``, ``motor_rate_hz`` (100, or 20 for speed),
-    ``physics`` ("mujoco" or "kinematic"), ``gaze_tolerance_deg``, ``intervention_s``,
+    ``physics`` ("mujoco" or "kinematic"), ``physics_timestep_s`` (MuJoCo's step, 0.01; 0.002
+    is the MJCF's reference, see :class:`~haru_sim.env.physics.MediationPhysics` for the
+    tolerance between them), ``gaze_tolerance_deg``, ``intervention_s``,
     ``scoring`` (other ``ScoringConfig`` fields), ``reward_gaze``, ``reward_gaze_baseline``, ``reward_gaze_shift``, ``reward_false_shift``,
     ``reward_appropriate``,
     ``reward_inappropriate``, ``reward_head_motion``, ``response`` ("closed_loop" /
@@ -268,7 +270,8 @@ class HaruMediationEnv(gym.Env, EzPickle):
         self.physics = MediationPhysics(speed_scale=cfg.motor_speed_scale,
                                         motor_rate_hz=cfg.motor_rate_hz, mode=cfg.physics,
                                         tolerance_deg=cfg.gaze_tolerance_deg,
-                                        view_margin=cfg.face_view_margin)
+                                        view_margin=cfg.face_view_margin,
+                                        timestep=cfg.physics_timestep_s)
         if cfg.torch_threads is not None and cfg.model is not None and cfg.perception in (
                 "live", "va_only"):
             import torch

@@ -43,11 +43,27 @@ class MediationPhysics:
     setpoints every motor tick and only recomputes the kinematics (no dynamics), which is
     several times faster; the servos are critically damped and follow those ramps closely, so
     the gaze timing is nearly the same (the servo lag of a few ms is lost).
+
+    ``timestep``: MuJoCo's step (None: the MJCF's 2 ms). The environment's default
+    (``EnvConfig.physics_timestep_s``) is 10 ms, one implicitfast step per 100 Hz motor tick,
+    five per 20 Hz control step instead of 25: the servos stay stable (no MuJoCo warnings) and
+    follow the 2 ms reference closely. Measured against it with the same commands and people
+    (heads jittering every step, the worst case; ``tests/env/test_env.py`` asserts it): the
+    gaze ray within 3.6 degrees at every step (p99 about 3 degrees during saccades, where the
+    discretised servo's lag differs by a few ms; a few hundredths of a degree at rest); whom
+    the gaze is on differs in at most 1 of 1,200 steps for a policy that switches targets a
+    few times per 10 s and in 1.1-1.4 % of the steps for one that draws a new target every
+    step; the joints within 0.0063 (rad or m). The sensed gaze is that of the pose at the
+    start of the last physics step (MuJoCo's kinematics in ``mj_step`` precede the
+    integration), so 10 ms old at 10 ms, as it was 2 ms old at 2 ms; the tolerance above
+    includes it.
     """
 
     def __init__(self, *, speed_scale: float = 1.0, motor_rate_hz: float = 100.0,
-                 mode: str = "mujoco", tolerance_deg: float = 5.0, view_margin: float = 0.0):
-        self.robot = HaruRobot(RobotConfig(speed_scale=speed_scale, motor_rate_hz=motor_rate_hz))
+                 mode: str = "mujoco", tolerance_deg: float = 5.0, view_margin: float = 0.0,
+                 timestep: float | None = None):
+        self.robot = HaruRobot(RobotConfig(speed_scale=speed_scale, motor_rate_hz=motor_rate_hz,
+                                           timestep=timestep))
         self.scene = self.robot.scene
         self.people = PeopleAnimator(self.scene)
         self.mode = mode
@@ -65,9 +81,17 @@ class MediationPhysics:
         self._half_h = math.tan(math.radians(s.model.cam_fovy[s.eye_camera]) / 2.0)
         self._half_w = self._half_h * 4.0 / 3.0  # the eye camera's 4:3 image (gaze.py)
         self.target = GAZE_TARGETS.index("group")  # the commanded gaze target; -1: joint goals
-        self._q = self.joints().copy()
         # MjData's arrays are fixed buffers: views taken once (a property read costs per step).
         d = s.data
+        adr = s.qpos_adr
+        if np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr))):  # one slice, no gather
+            self._qpos, self._qpos_index = d.qpos[int(adr[0]):int(adr[0]) + len(adr)], slice(None)
+        else:
+            self._qpos, self._qpos_index = d.qpos, adr
+        self._hinge_list = self.hinges.tolist()
+        self._obs_pairs = list(zip(self.obs_joints.tolist(), self._obs_scale.tolist(),
+                                   strict=True))
+        self._set_q()
         self._site_xpos, self._cam_xpos, self._cam_xmat = d.site_xpos, d.cam_xpos, d.cam_xmat
         self._sense_sites = np.array([*self._face_sites, s.gaze_origin_site, s.pupil_site])
         self._eye_camera = s.eye_camera
@@ -81,8 +105,12 @@ class MediationPhysics:
         self.forward()
         self.target = GAZE_TARGETS.index("group")
         self.look_at(GAZE_TARGETS[self.target])
-        self._q = self.joints().copy()
+        self._set_q()
         return self._sensed(0.0)
+
+    def _set_q(self) -> None:
+        """Remember the joints now (the next step's head travel starts here)."""
+        self._q_list = self._qpos[self._qpos_index].tolist()
 
     def step(self, k: int, dt: float, *, gaze_target: int | None = None,
              joint_goals: np.ndarray | None = None, people_step: int | None = None,
@@ -99,9 +127,12 @@ class MediationPhysics:
             self.look_at(GAZE_TARGETS[gaze_target])
             self.target = gaze_target
         self.advance(dt)
-        q = self.joints()
-        travel = float(np.abs(q[self.hinges] - self._q[self.hinges]).sum())
-        self._q = q.copy()
+        # Plain floats: a handful of numbers per step, where numpy's per-call costs dominate.
+        before, q = self._q_list, self._qpos[self._qpos_index].tolist()
+        travel = 0.0
+        for i in self._hinge_list:
+            travel += abs(q[i] - before[i])
+        self._q_list = q
         return self._sensed(travel)
 
     def joint_goals(self, unit: np.ndarray) -> np.ndarray:
@@ -112,7 +143,8 @@ class MediationPhysics:
     def _sensed(self, travel: float) -> Sensed:
         who, in_view = self.sense()
         # minimum/maximum: np.clip's values at less cost per step
-        joints = np.minimum(np.maximum(self._q[self.obs_joints] / self._obs_scale, -1.0), 1.0)
+        q = self._q_list
+        joints = np.array([min(max(q[i] / scale, -1.0), 1.0) for i, scale in self._obs_pairs])
         return Sensed(looked_at=who, faces_in_view=in_view, head_travel=travel, joints=joints)
 
     # -- the robot -------------------------------------------------------------------------------

@@ -60,7 +60,12 @@ import numpy as np
 
 from haru_sim.dialogue.model import segments_to_frames
 from haru_sim.env.config import EnvConfig
-from haru_sim.env.interaction import InteractionConfig, InteractionTracker, interaction_stats
+from haru_sim.env.interaction import (
+    InteractionConfig,
+    InteractionTracker,
+    history_frames,
+    interaction_stats,
+)
 from haru_sim.env.perception import Episode, Perception, future_without_robot
 from haru_sim.env.response import ClosedLoopConversation
 from haru_sim.env.reward import EpisodeReward
@@ -310,12 +315,14 @@ class MediationTask:
         self._frames_done = np.floor((np.arange(self.n + 1) * self.dt) * hz
                                      + 1e-9).astype(np.int64).tolist()
         icfg = InteractionConfig(frame_rate=hz)
+        past = history_frames(episode.dialogue, episode.start_s, hz)  # speech before the window
         if p.offline and conv is None:
-            self._stats = clip_stats(interaction_stats(p.rows[:, :2], icfg))
+            self._stats = clip_stats(interaction_stats(p.rows[:, :2], icfg, history=past))
             self._tracker = None
         else:
             self._stats = np.zeros((p.n_frames(episode), _N_STATS), np.float32)
             self._tracker = InteractionTracker(icfg)
+            self._tracker.prime(past)
             self._tracked = 0
             # Closed loop, offline rows: each row's perceived activity as ints, once (two flat
             # lists: a list per row would wake the garbage collector, which then walks the heap).

@@ -167,7 +167,8 @@ class MediationVectorEnv(VectorEnv):
         self.physics = MediationPhysics(speed_scale=cfg.motor_speed_scale,
                                         motor_rate_hz=cfg.motor_rate_hz, mode="kinematic",
                                         tolerance_deg=cfg.gaze_tolerance_deg,
-                                        view_margin=cfg.face_view_margin)
+                                        view_margin=cfg.face_view_margin,
+                                        timestep=cfg.physics_timestep_s)
         self.robots = BatchedKinematicRobot(self.physics, n)
         self.source = DialogueSource(cfg)
         self.tasks = [MediationTask(cfg, self._perception(), self.scoring_config)

@@ -8,6 +8,7 @@ Gaze targets are the people ("A", "B"), the group (the midpoint between their fa
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from haru_sim.errors import ConfigError
@@ -67,13 +68,20 @@ class HaruRobot:
 
     def advance(self, duration: float) -> None:
         """Run the controller and physics for ``duration`` seconds (whole motor ticks)."""
-        steps = self.scene.steps_per_motor_tick
-        for _ in range(self.ticks_for(duration)):
-            if self._target_name is not None:
-                # People move (nods, head turns): track the face where it is now.
-                self.controller.set_target(self.target_point(self._target_name))
-            self.controller.update(self.tick)
-            self.scene.step(steps)
+        m, d, steps = self.scene.model, self.scene.data, self.scene.steps_per_motor_tick
+        # People move (nods, head turns): a named target tracks the face where it is now.
+        self.controller.drive(self.ticks_for(duration), self.tick,
+                              lambda: mujoco.mj_step(m, d, steps), track=self.tracked_sites())
+
+    def tracked_sites(self) -> tuple[int, ...]:
+        """The face sites a named target follows every tick (both for the group; none for a
+        point or no target): what :meth:`target_point` reads."""
+        name, people = self._target_name, self.scene.people
+        if name is None:
+            return ()
+        if name in PEOPLE:
+            return (people[name].face_site,)
+        return (people["A"].face_site, people["B"].face_site)
 
     def looked_at(self, tolerance_deg: float = 5.0) -> str | None:
         return looked_at(self.scene, tolerance_deg)

@@ -48,6 +48,15 @@ CASES: tuple[tuple[str, dict, int], ...] = (
 )
 
 
+#: The MJCF's 2 ms physics step (the reference the default 10 ms step is held to): the MuJoCo
+#: cases above at ``physics_timestep_s=0.002``, recorded in ``DATA_2MS`` (they equal the
+#: recordings made when 2 ms was the default).
+DATA_2MS = DATA.with_name("reference_episodes_2ms.json")
+CASES_2MS: tuple[tuple[str, dict, int], ...] = tuple(
+    (f"{name}_2ms", {**kw, "physics_timestep_s": 0.002}, seed) for name, kw, seed in CASES
+    if name in ("default", "joint", "oracle") and seed in (0, 6, 8))
+
+
 def actions(env, seed: int, n: int) -> list:
     """A mix of gaze changes and rare interventions (uniform random actions would ask to speak
     a third of the time and almost never hit an opportunity)."""
@@ -107,12 +116,16 @@ def run_all() -> dict:
         corpus = helpers.write_tiny_corpus(Path(tmp) / "corpus")
         ann = helpers.write_fake_annotations(corpus, Path(tmp) / "annotations")
         return {f"{name}/seed{seed}": run_case(corpus.root, ann, dict(kw), seed)
-                for name, kw, seed in CASES}
+                for name, kw, seed in CASES + CASES_2MS}
 
 
 if __name__ == "__main__":
     if sys.argv[1:] != ["--write"]:
         raise SystemExit(__doc__)
     DATA.parent.mkdir(exist_ok=True)
-    DATA.write_text(json.dumps(run_all(), sort_keys=True) + "\n")
-    print(f"wrote {DATA}")
+    runs = run_all()
+    for path, names in ((DATA, CASES), (DATA_2MS, CASES_2MS)):
+        keys = {f"{name}/seed{seed}" for name, _, seed in names}
+        path.write_text(json.dumps({k: v for k, v in runs.items() if k in keys},
+                                   sort_keys=True) + "\n")
+        print(f"wrote {path}")

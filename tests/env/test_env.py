@@ -117,6 +117,12 @@ def test_unknown_preset_and_parameter_list_valid_ones():
         load_config("default", control_hz=30.0)
     with pytest.raises(ConfigError, match="motor_rate_hz"):
         load_config("default", motor_rate_hz=50.0)
+    with pytest.raises(ConfigError, match="3 ms physics steps"):  # 50 ms is not whole 3 ms steps
+        load_config("default", physics_timestep_s=0.003)
+    with pytest.raises(ConfigError, match="physics_timestep_s"):
+        load_config("default", physics_timestep_s=0.0)
+    assert load_config("default", physics_timestep_s=0.002).physics_steps_per_control == 25
+    assert load_config("default").physics_steps_per_control == 5
     with pytest.raises(ConfigError, match="perception"):
         load_config("default", perception="psychic")
     with pytest.raises(ConfigError, match="scoring option"):
@@ -220,3 +226,75 @@ def test_kinematic_motors_keep_the_gaze_timing():
     assert arrivals[("mujoco", 100.0)] <= 12  # under 0.6 s, as the robot's own tests require
     for v in arrivals.values():
         assert abs(v - arrivals[("mujoco", 100.0)]) <= 1, arrivals
+
+
+@pytest.mark.parametrize("response", ["open_loop", "closed_loop"])
+def test_interaction_statistics_count_the_speech_before_the_window(make_env, response):
+    """A window starting 12 s into the dialogue: its statistics continue the recording's
+    speech before it (the recording's voice activity, then the perceived rows), so the first
+    step's speaking shares are those of the whole conversation so far, not of one step."""
+    from haru_sim.env.interaction import InteractionConfig, history_frames, interaction_stats
+    from haru_sim.env.task import clip_stats
+
+    env = make_env(response=response, episode_seconds=4.0)
+    env.reset(seed=0, options={"dialogue_id": "tiny-0", "start_s": 12.0})
+    p = env.task.perception
+    past = history_frames(env.episode.dialogue, 12.0, p.frame_hz)
+    assert past.shape == (600, 2) and past.any()
+    expected = clip_stats(interaction_stats(p.rows[:, :2], InteractionConfig(p.frame_hz),
+                                            history=past))
+    cut = clip_stats(interaction_stats(p.rows[:, :2], InteractionConfig(p.frame_hz)))
+    obs, *_ = env.step(np.array([2, 0]))
+    view = ObsView(obs)
+    done = env.task._frames_done[1]
+    got = [view["speaking_share_A"], view["speaking_share_B"]]
+    np.testing.assert_allclose(got, expected[done - 1, :2], rtol=0, atol=1e-7)
+    assert not np.allclose(got, cut[done - 1, :2])  # without the history it would differ
+
+
+def _servo_run(physics, dialogue, targets, dt=0.05):
+    """Per step: the gaze ray's direction, whom it is on, the joints."""
+    physics.start_episode(dialogue, 0.0, len(targets), dt)
+    s = physics.scene
+    rays, looked, joints = [], [], []
+    for k, target in enumerate(targets):
+        sensed = physics.step(k, dt, gaze_target=int(target))
+        ray = s.data.site_xpos[s.pupil_site] - s.data.site_xpos[s.gaze_origin_site]
+        rays.append(ray / np.linalg.norm(ray))
+        looked.append(sensed.looked_at)
+        joints.append(physics.joints().copy())
+    return np.array(rays), np.array(looked), np.array(joints)
+
+
+@pytest.mark.parametrize("policy", ["switching", "uniform"])
+def test_default_servo_timestep_stays_within_its_tolerance_of_2_ms(tiny_corpus, policy):
+    """The default 10 ms physics step against the MJCF's 2 ms reference, same commands and
+    people (whose heads jitter every step here): the tolerances ``haru_sim.env.physics``
+    states. The gaze ray within 3.6 degrees at every step (the servo's lag differs by a few
+    ms during a saccade; 0.05 degrees at rest), and whom the gaze is on the same in at least
+    99.5 % of the steps of a policy that switches a few times per 10 s, 98 % of one that
+    draws a new target every step."""
+    from haru_sim.env.physics import MediationPhysics
+
+    d = tiny_corpus["tiny-1"]
+    n = int(d.duration / 0.05)
+    rng = np.random.default_rng(3)
+    if policy == "uniform":
+        targets = rng.integers(0, 3, n)
+    else:
+        targets = np.repeat(rng.integers(0, 3, n // 40 + 1), 40)[:n]  # a new target every 2 s
+    ref = _servo_run(MediationPhysics(timestep=0.002), d, targets)
+    new = MediationPhysics()  # the MJCF's 2 ms: the env's default comes from its config
+    assert new.scene.timestep == 0.002
+    default = load_config("default").physics_timestep_s
+    assert default == 0.01
+    physics = MediationPhysics(timestep=default)
+    got = _servo_run(physics, d, targets)
+    angle = np.degrees(np.arccos(np.clip((ref[0] * got[0]).sum(1), -1.0, 1.0)))
+    assert angle.max() < 3.6, angle.max()
+    agree = (ref[1] == got[1]).mean()
+    assert agree >= (0.995 if policy == "switching" else 0.98), agree
+    if policy == "switching":  # settled on a target between switches: the same pose
+        settled = np.r_[np.diff(targets) == 0, True] & (np.arange(n) % 40 >= 30)
+        assert np.median(angle[settled]) < 0.05
+    assert not physics.scene.warnings()  # stable: no MuJoCo instability warnings

@@ -1,5 +1,7 @@
 """The environment gives, step for step, the rewards, observations and scores it gave before
-it was split into physics and task (``reference.py`` records them)."""
+it was split into physics and task (``reference.py`` records them); and at the MJCF's 2 ms
+physics step, what it gave when 2 ms was the default (``reference_episodes_2ms.json``: the
+speed work on the motor loop changed no bit of it)."""
 
 from __future__ import annotations
 
@@ -24,10 +26,10 @@ CASES, DATA, run_case = _REF.CASES, _REF.DATA, _REF.run_case
 
 @pytest.fixture(scope="module")
 def recorded() -> dict:
-    return json.loads(DATA.read_text())
+    return {**json.loads(DATA.read_text()), **json.loads(_REF.DATA_2MS.read_text())}
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c[0]}-seed{c[2]}")
+@pytest.mark.parametrize("case", CASES + _REF.CASES_2MS, ids=lambda c: f"{c[0]}-seed{c[2]}")
 def test_episode_equals_the_recorded_reference(case, recorded, tiny_corpus, tiny_annotations):
     name, kw, seed = case
     ref = recorded[f"{name}/seed{seed}"]

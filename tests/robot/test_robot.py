@@ -13,6 +13,7 @@ from haru_sim.errors import ConfigError
 from haru_sim.paths import HARU_DIR
 from haru_sim.robot.config import JOINTS, RobotConfig
 from haru_sim.robot.gaze import face_angles, face_in_eye_view, is_looking_at, looked_at
+from haru_sim.robot.lookat import LookAtConfig
 from haru_sim.robot.robot import HaruRobot
 from haru_sim.robot.scene import HaruScene
 from haru_sim.robot.sweep import gaze_sweep
@@ -191,3 +192,35 @@ def test_person_pose_moves_face_and_jaw():
     person.set_pose(jaw=1.0)
     scene.forward()
     assert not np.allclose(before, scene.data.xquat[jaw_id])
+
+
+@pytest.mark.parametrize("lookat", [LookAtConfig(), LookAtConfig(use_neck=False, roll_deg=5.0,
+                                                                  stroke=0.01)])
+def test_fused_motor_loop_equals_the_per_tick_controller_bit_for_bit(lookat):
+    """``HaruRobot.advance`` runs the controller's ticks in one loop (``LookAtController.drive``);
+    it gives exactly the trajectory of ``set_target`` / ``update`` / ``scene.step`` per tick,
+    for people, the group, points and no target, with the faces moving."""
+    fused, ticked = HaruRobot(lookat=lookat), HaruRobot(lookat=lookat)
+    rng = np.random.default_rng(0)
+    for robot in (fused, ticked):
+        robot.reset()
+    for k in range(300):
+        if k % 13 == 0:
+            target = ["A", "B", "group", rng.uniform(-1, 1, 3) + [1.0, 0.0, 0.3],
+                      None][int(rng.integers(5))]
+            for robot in (fused, ticked):
+                robot.look_at(target)
+        pose = rng.normal(0.0, 0.2, 3)
+        for robot in (fused, ticked):
+            robot.scene.people["A"].set_pose(yaw=pose[0], pitch=pose[1])
+            robot.scene.people["B"].set_pose(roll=pose[2])
+        fused.advance(0.05)
+        for _ in range(ticked.ticks_for(0.05)):
+            if ticked._target_name is not None:
+                ticked.controller.set_target(ticked.target_point(ticked._target_name))
+            ticked.controller.update(ticked.tick)
+            ticked.scene.step(ticked.scene.steps_per_motor_tick)
+        assert np.array_equal(fused.scene.data.qpos, ticked.scene.data.qpos), k
+        assert np.array_equal(fused.scene.data.qvel, ticked.scene.data.qvel), k
+        assert np.array_equal(fused.controller.setpoint, ticked.controller.setpoint), k
+        assert np.array_equal(fused.controller.goal, ticked.controller.goal), k

@@ -1,6 +1,6 @@
 """RL benchmark: PPO training throughput and ``evaluate`` wall time per execution engine.
 
-    .venv/bin/python benchmarks/bench_rl.py [--timesteps 4096] [--vector-envs 2,8]
+    .venv/bin/python benchmarks/bench_rl.py [--timesteps 4096] [--vector-envs 8,32]
         [--dialogues 4] [--seeds 3] [--skip-evaluate]
 
 Prints, measured in this one run on this machine:
@@ -9,9 +9,9 @@ Prints, measured in this one run on this machine:
   SubprocVecEnv, spawn), ``agents/rl/ppo.yml`` with its fast env settings (kinematic physics,
   20 Hz motors) and its reward, one decision per control step and no frame stack (so a
   learner step is an env step and every variant runs the same network on the same input);
-- the same PPO on the vectorised environment (``haru_sim.training.vec_env``: N episodes
-  stepped at once in one process) for each ``--vector-envs`` N, or a printed "skipped" when
-  that module is not there;
+- the same PPO through ``rl train --vec-env vector`` (``haru_sim.training.vec_env``: N
+  episodes stepped at once in one process, with the training wrappers) for each
+  ``--vector-envs`` N, the rollout kept at 512 steps (``n_steps`` 512 / N per env);
 - what exact resume costs: writing one checkpoint (model, RNG states, each env's episode so far)
   and restoring one in a fresh vec env (replaying the episode in progress), 1 env;
 - ``evaluate`` wall time for reactive + mmvap on the first ``--dialogues`` test dialogues with
@@ -33,8 +33,8 @@ from pathlib import Path
 
 import torch
 
-#: Every variant trains the same learner: one decision per control step, no frame stack
-#: (the vectorised env has no per-env wrappers), 512-step rollouts, 30 s episodes.
+#: Every variant trains the same learner: one decision per control step, no frame stack,
+#: 512-step rollouts, 30 s episodes.
 SAME_LEARNER = {"n_steps": 512, "episode_seconds": 30.0, "frame_stack": 1, "action_repeat": 1}
 
 
@@ -71,32 +71,20 @@ def bench_ppo(preset: str, timesteps: int, n_envs: int, tmp: Path) -> tuple[floa
     return steps / (marks["end"] - marks["start"]), total
 
 
-def bench_vector(preset: str, timesteps: int, n_envs: int) -> tuple[float, float] | None:
-    """(env steps per second in learn, total seconds) of the same PPO on the vectorised env
-    with ``n_envs`` episodes at once; None when haru_sim.training.vec_env is not there."""
-    try:
-        from haru_sim.training.vec_env import make_sb3_vec_env
-    except ImportError:
-        return None
-    from stable_baselines3 import PPO
+def bench_vector(preset: str, timesteps: int, n_envs: int, tmp: Path) -> tuple[float, float]:
+    """(env steps per second in learn, total seconds) of the same PPO through ``rl train
+    --vec-env vector`` (:class:`haru_sim.training.vec_env.TrainingVecEnv`: ``n_envs``
+    episodes stepped at once in one process, with the training wrappers)."""
+    from haru_sim.training import train_rl
 
-    from haru_sim.training.hyperparams import ZOO_KEYS, apply_overrides, load_hyperparams
-
-    hp = apply_overrides(load_hyperparams("ppo"), SAME_LEARNER)
-    env_kwargs = {**hp["env_kwargs"], "preset": preset}
-    algo_kw = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
     # n_steps per env: keep the rollout (n_steps * n_envs) as in the 1-env case
-    algo_kw["n_steps"] = max(SAME_LEARNER["n_steps"] // n_envs, 16)
-    algo_kw["batch_size"] = min(algo_kw["batch_size"], algo_kw["n_steps"] * n_envs)
+    n_steps = max(SAME_LEARNER["n_steps"] // n_envs, 16)
+    overrides = {**SAME_LEARNER, "n_steps": n_steps, "batch_size": min(64, n_steps * n_envs)}
     marks: dict[str, float] = {}
     t0 = time.perf_counter()
-    venv = make_sb3_vec_env(n_envs, seed=0, **env_kwargs)
-    try:
-        model = PPO(hp["policy"], venv, seed=0, device="cpu",
-                    policy_kwargs=hp.get("policy_kwargs"), **algo_kw)
-        model.learn(timesteps, callback=_timer_callback(marks))
-    finally:
-        venv.close()
+    train_rl("ppo", preset=preset, timesteps=timesteps, seed=0, out_dir=tmp / f"vec{n_envs}",
+             n_envs=n_envs, overrides=overrides, resume=False, checkpoint_freq=0,
+             eval_freq=0, callbacks=[_timer_callback(marks)], vec_env="vector")
     steps = marks["end_steps"] - marks["start_steps"]
     return steps / (marks["end"] - marks["start"]), time.perf_counter() - t0
 
@@ -161,7 +149,7 @@ def bench_evaluate(preset: str, episodes: int, seeds: int, tmp: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--timesteps", type=int, default=4096)
-    ap.add_argument("--vector-envs", default="2,8",
+    ap.add_argument("--vector-envs", default="8,32",
                     help="episodes at once in the vectorised env (comma-separated)")
     ap.add_argument("--skip-evaluate", action="store_true", help="only the training figures")
     ap.add_argument("--dialogues", type=int, default=4, help="test dialogues for evaluate")
@@ -178,10 +166,7 @@ def main() -> None:
             print(f"PPO n_envs={n_envs} ({kind}): {sps:.0f} env steps/s in learn "
                   f"({args.timesteps} steps, {total:.1f} s with start-up)")
         for n in [int(x) for x in args.vector_envs.split(",") if x.strip()]:
-            got = bench_vector(args.preset, args.timesteps, n)
-            if got is None:
-                print("PPO vectorised env: skipped (haru_sim.training.vec_env is not there)")
-                break
+            got = bench_vector(args.preset, args.timesteps, n, tmp)
             print(f"PPO vectorised env, {n} episodes at once: {got[0]:.0f} env steps/s in "
                   f"learn ({args.timesteps} steps, {got[1]:.1f} s with start-up)")
         save_s, restore_s, replayed = bench_resume(args.preset, args.timesteps, tmp)

@@ -42,6 +42,9 @@ def register(subparsers) -> None:
     t.add_argument("--seeds", default=None,
                    help="comma-separated seeds: one run each under OUT/seed_<s> (overrides --seed)")
     t.add_argument("--n-envs", type=positive_int, default=None, help="parallel envs (default: the YAML's)")
+    t.add_argument("--vec-env", default="subproc", choices=("subproc", "vector"),
+                   help="subproc: one process per env (SB3); vector: the --n-envs episodes "
+                        "stepped at once in one process (kinematic physics only)")
     t.add_argument("--out", default=None, help="output folder (default runs/rl/<algo>_<preset>)")
     t.add_argument("--set", dest="sets", action="append", metavar="KEY=VALUE", default=[],
                    help="env field or hyperparameter override (repeatable)")
@@ -126,7 +129,7 @@ def _train(args: argparse.Namespace) -> int:
           "hyperparams_path": args.hyperparams, "checkpoint_freq": args.checkpoint_freq,
           "eval_freq": args.eval_freq, "n_eval_episodes": args.eval_episodes,
           "eval_overrides": parse_sets(args.eval_sets),
-          "verbose": args.verbose}
+          "verbose": args.verbose, "vec_env": args.vec_env}
     if args.seeds:
         results = train_seeds(args.algo, _ints(args.seeds), out, engine=args.engine,
                               workers=args.workers, **kw)

@@ -124,8 +124,11 @@ def restore_training_state(model: Any, ckpt: Path) -> dict[str, Any]:
 
         raise ConfigError(f"{ckpt}: taken with {len(state['envs'])} envs, resumed with "
                           f"{venv.num_envs}", source=ckpt)
-    obs = [venv.env_method("restore", s, indices=[i])[0] for i, s in enumerate(state["envs"])]
-    last_obs = np.stack(obs)
+    if hasattr(venv, "restore_all"):  # the vectorised env replays its episodes in lockstep
+        last_obs = venv.restore_all(state["envs"])
+    else:
+        last_obs = np.stack([venv.env_method("restore", s, indices=[i])[0]
+                             for i, s in enumerate(state["envs"])])
     if state["last_obs"] is not None and not np.array_equal(last_obs, state["last_obs"]):
         warnings.warn(f"{ckpt}: the replayed envs do not reach the saved observation (the "
                       f"environment is not deterministic given its seed and actions); the "

@@ -67,14 +67,25 @@ class ActionRepeat(gym.Wrapper):
         return obs, total, terminated, truncated, info
 
 
+#: Reset info keys a learner does not get (the env's look-ahead for reference policies).
+PRIVILEGED_INFO_KEYS: tuple[str, ...] = ("lookahead",)
+
+
 class EpisodeScoresInfo(gym.Wrapper):
     """Copies the scalar ``SCORE_KEYS`` of the last step's ``info["episode_scores"]`` to
     top-level info keys (Monitor's ``info_keywords`` reads only those) with the env's step
-    count, and drops the ``timeline`` object so subprocesses do not pickle it back."""
+    count, and drops the ``timeline`` object so subprocesses do not pickle it back (and the
+    reset info's privileged ``lookahead``)."""
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self.env_steps = 0
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        # The reference policies' privileged look-ahead: not for a learner, and a closure
+        # that a subprocess could not pickle back.
+        return obs, {k: v for k, v in info.items() if k not in PRIVILEGED_INFO_KEYS}
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)

@@ -9,6 +9,8 @@
       frame_stack: 4            # optional: the last 4 observations (as the zoo's key)
       action_repeat: 4          # optional: a decision every 4 control steps (frame skip)
       intervention_prior: 0.98  # optional: start with P(no intervention) = 0.98
+      imitation: {teacher: mmvap_tuned}  # optional: clone a scripted agent first
+                                         # (haru_sim.training.imitation)
       learning_rate: 3.0e-4     # every other key is a keyword of the SB3 algorithm
 """
 
@@ -28,7 +30,7 @@ from haru_sim.policies.learned import algo_class
 HYPERPARAMS_DIR = AGENTS_DIR / "rl"
 #: Keys of a zoo entry that are not keywords of the algorithm.
 ZOO_KEYS: tuple[str, ...] = ("n_envs", "n_timesteps", "policy", "env_kwargs", "policy_kwargs",
-                             "frame_stack", "action_repeat", "intervention_prior")
+                             "frame_stack", "action_repeat", "intervention_prior", "imitation")
 # YAML 1.1 reads "1e-4" (no dot) as a string: such values are taken as floats.
 _FLOAT_RE = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 
@@ -79,8 +81,9 @@ def check_algo_kwargs(algo: str, hp: Mapping[str, Any], source: str | Path | Non
 
 def apply_overrides(hp: Mapping[str, Any], overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     """``hp`` with ``overrides``: ``env.KEY`` or any EnvConfig field (``physics``, ``corpus``,
-    ...) goes to ``env_kwargs``; anything else (``learning_rate``, ``n_steps``, ``n_envs``,
-    ``policy_kwargs``) replaces the hyperparameter."""
+    ...) goes to ``env_kwargs``; ``imitation.KEY`` to the imitation mapping; anything else
+    (``learning_rate``, ``n_steps``, ``n_envs``, ``policy_kwargs``) replaces the
+    hyperparameter."""
     from haru_sim.env.config import EnvConfig
 
     env_fields = {f.name for f in dataclasses.fields(EnvConfig)} | {"preset"}
@@ -90,6 +93,8 @@ def apply_overrides(hp: Mapping[str, Any], overrides: Mapping[str, Any] | None) 
             value = float(value)
         if key.startswith("env."):
             out["env_kwargs"][key[4:]] = value
+        elif key.startswith("imitation."):  # one field of the imitation mapping
+            out["imitation"] = {**dict(out.get("imitation") or {}), key[10:]: value}
         elif key in env_fields:
             out["env_kwargs"][key] = value
         else:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,8 @@ from haru_sim.training.validation import make_validation_callback, validation_sp
 
 #: The eval env's seed offset from the run's seed (its episodes differ from training's).
 EVAL_SEED_OFFSET = 10_000
+#: Where the training episodes run: one process per env (SB3), or the vectorised env.
+VEC_ENVS: tuple[str, ...] = ("subproc", "vector")
 
 
 @dataclass
@@ -71,7 +73,7 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
              hyperparams_path: str | Path | None = None, checkpoint_freq: int = 25_000,
              eval_freq: int = 25_000, n_eval_episodes: int = 4, eval_split: str = "validation",
              eval_overrides: Mapping[str, Any] | None = None, verbose: int = 0,
-             callbacks: Sequence[Any] = ()) -> TrainResult:
+             callbacks: Sequence[Any] = (), vec_env: str = "subproc") -> TrainResult:
     """Train ``algo`` on ``preset`` for ``timesteps`` env steps (default: the zoo entry's
     ``n_timesteps``) with ``seed``; write everything under ``out_dir`` (see the module doc).
 
@@ -80,6 +82,9 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     off (a final checkpoint is still written, so a longer target can extend the run).
     ``eval_overrides``: env settings of the validation episodes on top of the training ones
     (``{"corpus": ..., "annotations": ...}``: validate on another corpus's ``eval_split``).
+    ``vec_env``: ``"subproc"`` (one process per env, SB3's ``SubprocVecEnv``; a
+    ``DummyVecEnv`` for one) or ``"vector"`` (the ``n_envs`` episodes stepped at once in one
+    process, :class:`~haru_sim.training.vec_env.TrainingVecEnv`; kinematic physics only).
     ``callbacks`` are extra SB3 callbacks (tests use one to simulate a kill). With ``resume`` a
     previous run in ``out_dir`` continues from its newest checkpoint (or is returned as it is
     when its final model already has ``timesteps``); its configuration must match.
@@ -98,8 +103,19 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     frame_stack = int(hp.pop("frame_stack", 1) or 1)
     action_repeat = int(hp.pop("action_repeat", 1) or 1)
     prior = hp.pop("intervention_prior", None)
+    imitation = hp.pop("imitation", None)
+    if imitation is not None:
+        from haru_sim.training.imitation import imitation_config
+
+        imitation = imitation_config(imitation)
+        if algo not in ("ppo", "a2c"):
+            raise ConfigError(f"imitation (behaviour cloning) needs ppo or a2c, not {algo}",
+                              field="imitation")
     target = int(timesteps if timesteps is not None else hp.pop("n_timesteps", 100_000))
     hp.pop("n_timesteps", None)
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}",
+                          field="vec_env")
     if n_envs < 1 or target < 1:
         raise ConfigError(f"need n_envs >= 1 and timesteps >= 1, got {n_envs}, {target}")
     for name, value in (("frame_stack", frame_stack), ("action_repeat", action_repeat)):
@@ -131,6 +147,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     out.mkdir(parents=True, exist_ok=True)
     config = {"algo": algo, "seed": seed, "n_envs": n_envs, "frame_stack": frame_stack,
               "action_repeat": action_repeat, "intervention_prior": prior,
+              **({} if imitation is None else {"imitation": asdict(imitation)}),
+              **({} if vec_env == "subproc" else {"vec_env": vec_env}),
               "obs_columns": list(OBS_COLUMNS), "policy": policy,
               "policy_kwargs": policy_kwargs, "hyperparams": hp, "env_kwargs": env_kwargs,
               "env_id": ENV_ID, "eval": {"split": eval_split, "episodes": n_eval_episodes,
@@ -155,8 +173,14 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
     t0 = time.perf_counter()
     start = ckpt[1] if ckpt else 0
     tag = f"run{start}"
-    venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag, frame_stack=frame_stack,
-                        action_repeat=action_repeat)
+    if vec_env == "vector":
+        from haru_sim.training.vec_env import TrainingVecEnv
+
+        venv = TrainingVecEnv(env_kwargs, n_envs, seed, out / "monitor", tag,
+                              frame_stack=frame_stack, action_repeat=action_repeat)
+    else:
+        venv = make_vec_env(env_kwargs, n_envs, seed, out / "monitor", tag,
+                            frame_stack=frame_stack, action_repeat=action_repeat)
     rng_states = None
     try:
         if ckpt is not None:
@@ -172,6 +196,11 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
             record_observation_layout(model, OBS_COLUMNS, frame_stack, action_repeat)
             if prior is not None:  # interventions are rare (haru_sim.training.priors)
                 apply_intervention_prior(model, float(prior))
+            if imitation is not None:  # start from a clone of a scripted agent
+                from haru_sim.training.imitation import warm_start
+
+                warm_start(model, imitation, out / "imitation", env_kwargs, seed,
+                           float(hp.get("gamma", 0.99)), frame_stack, action_repeat, verbose)
         formats = ["csv"] + (["stdout"] if verbose else [])
         if _tensorboard_available():
             formats.append("tensorboard")
@@ -184,7 +213,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
             # The same settings on the validation split, seeded apart from training.
             specs = validation_specs(eval_kwargs, eval_split, n_eval_episodes,
                                      seed + EVAL_SEED_OFFSET)
-            cbs.append(make_validation_callback(out, specs, eval_freq, start, verbose))
+            cbs.append(make_validation_callback(out, specs, eval_freq, start, verbose,
+                                                at_start=imitation is not None))
         cbs.extend(callbacks)
         if rng_states is not None:
             set_rng_states(rng_states)
@@ -203,7 +233,8 @@ def train_rl(algo: str = "ppo", preset: str = "default", timesteps: int | None =
 def _clear_previous_run(out: Path) -> None:
     """Starting over: a previous run's checkpoints and Monitor files would be taken for this
     run's (a later resume, the training curve)."""
-    for pattern in (f"checkpoints/{CHECKPOINT_PREFIX}_*", "monitor/*.monitor.csv"):
+    for pattern in (f"checkpoints/{CHECKPOINT_PREFIX}_*", "monitor/*.monitor.csv",
+                    "imitation/*"):
         for p in out.glob(pattern):
             p.unlink()
 

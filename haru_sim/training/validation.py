@@ -67,8 +67,10 @@ def run_validation(model: Any, specs: Sequence[EpisodeSpec]) -> list[dict[str, A
 
 
 def make_validation_callback(out_dir: str | Path, specs: Sequence[EpisodeSpec], every: int,
-                             start: int, verbose: int = 0):
-    """The callback described in the module doc; ``start``: the step the run began at."""
+                             start: int, verbose: int = 0, at_start: bool = False):
+    """The callback described in the module doc; ``start``: the step the run began at;
+    ``at_start``: a fresh run (``start`` 0) also validates before its first step (a learner
+    that starts from a cloned policy: where it began)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     out = Path(out_dir)
@@ -93,6 +95,10 @@ def make_validation_callback(out_dir: str | Path, specs: Sequence[EpisodeSpec], 
                 if jsonl.is_file():
                     self.lines = [x for x in jsonl.read_text().splitlines()
                                   if x.strip() and json.loads(x)["timesteps"] <= start]
+
+        def _on_training_start(self) -> None:
+            if at_start and start == 0 and not self.timesteps:
+                self._evaluate()
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:

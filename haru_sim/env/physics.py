@@ -16,6 +16,7 @@ import math
 import mujoco
 import numpy as np
 
+import haru_sim.env.kinematic_kernel as kinematic_kernel
 from haru_sim.dialogue.model import Dialogue
 from haru_sim.env.people import PeopleAnimator
 from haru_sim.env.task import OBSERVED_JOINTS, Sensed
@@ -241,7 +242,7 @@ class BatchedKinematicRobot:
     step's pose (the site positions of the last kinematics pass).
     """
 
-    def __init__(self, physics: MediationPhysics, n: int):
+    def __init__(self, physics: MediationPhysics, n: int, *, compiled: bool = True):
         s, robot = physics.scene, physics.robot
         m = s.model
         c = robot.controller
@@ -320,6 +321,21 @@ class BatchedKinematicRobot:
         self._yaw_goal = self.goal[:, 0].copy()
         self._pitch_goal = self.goal[:, 1] + self.goal[:, 2]
         self.faces = np.zeros((n, 2, 3))
+        # The compiled motor loop where numba is installed (the same arithmetic; set
+        # ``compiled = False`` for the NumPy one).
+        self.compiled = compiled and kinematic_kernel.AVAILABLE
+        cfg, lows, highs = self.config, self.lows, self.highs
+        self._params = np.array([
+            math.radians(cfg.head_yaw_deadband_deg), math.radians(cfg.head_pitch_deadband_deg),
+            cfg.use_base, cfg.use_neck, cfg.use_eyes, cfg.use_pupils, cfg.neck_share,
+            min(max(math.radians(cfg.roll_deg), lows[3]), highs[3]),
+            min(max(cfg.stroke, lows[4]), highs[4]), self.pupil_depth], np.float64)
+        chain = kinematic_kernel.chain_arrays(self._plan, self._root_child)
+        self._chain = tuple(chain[k] for k in ("parent", "offset", "has_rot", "rot", "fixed_pos",
+                                               "fixed_rot", "start", "count", "kind", "qi",
+                                               "col_i", "col_j", "sign"))
+        self._origin_vec, self._pupil_vec, self._cam_vec = (
+            _vector(self._origin_local), _vector(self._pupil_local), _vector(self._cam_local))
         self._kinematics()
 
     # -- kinematics ------------------------------------------------------------------------------
@@ -361,13 +377,15 @@ class BatchedKinematicRobot:
         last = self._pupil_body if sensing else self._eye
         pos, rot = self._forward(self.q, max(last, self._eye))
         e, re = pos[self._eye], rot[self._eye]
-        self.origin = _shifted(e, re, self._origin_local)
-        self.eye_rot = re
+        # Arrays of their own (copies where a shift had no terms): the compiled loop writes
+        # them in place.
+        self.origin = np.array(_shifted(e, re, self._origin_local))
+        self.eye_rot = np.array(re)
         if sensing:
-            self.cam_pos = _shifted(e, re, self._cam_local)
-            self.cam_rot = _times(re, self._cam_rot)
-            self.pupil = _shifted(pos[self._pupil_body], rot[self._pupil_body],
-                                  self._pupil_local)
+            self.cam_pos = np.array(_shifted(e, re, self._cam_local))
+            self.cam_rot = np.ascontiguousarray(_times(re, self._cam_rot))
+            self.pupil = np.array(_shifted(pos[self._pupil_body], rot[self._pupil_body],
+                                           self._pupil_local))
 
     # -- episodes and steps ----------------------------------------------------------------------
     def reset(self, i: int, faces: np.ndarray) -> None:
@@ -402,7 +420,9 @@ class BatchedKinematicRobot:
             self.target = np.asarray(targets, np.int64).copy()
         before = self.q[:, self.hinges]
         ticks = int(round(seconds / self.tick))
-        for t in range(ticks):
+        if self.compiled and ticks > 0:
+            self._compiled_ticks(ticks, np.array(faces, np.float64))
+        for t in range(ticks if not self.compiled else 0):
             self._tick(sensing=t == ticks - 1)
             if t == 0:  # the next kinematics pass sees the people's new pose
                 self.faces = np.array(faces, np.float64)
@@ -411,6 +431,20 @@ class BatchedKinematicRobot:
         looked, in_view = self._sense()
         joints = np.clip(q[:, self.obs_joints] / self.joint_scale[self.obs_joints], -1, 1)
         return looked, in_view, travel, joints
+
+    def _compiled_ticks(self, ticks: int, faces: np.ndarray) -> None:
+        """``ticks`` motor ticks of every robot in the compiled loop
+        (:func:`haru_sim.env.kinematic_kernel.run_ticks`: :meth:`_tick`'s arithmetic), the
+        state updated in place; the people's faces ``faces`` from the second tick on."""
+        self.goal = np.ascontiguousarray(self.goal)
+        kinematic_kernel.run_ticks(
+            ticks, self.target, self.q, self.setpoint, self.goal, self._yaw_goal,
+            self._pitch_goal, self.faces, faces, self.origin, self.eye_rot, self.cam_pos,
+            self.cam_rot, self.pupil, self.lows, self.highs, self.max_step, self.root_pos,
+            self.root_mat, self._root_identity, self._params, self._eye, self._pupil_body,
+            self._origin_vec, self._pupil_vec, self._cam_vec, self._cam_rot,
+            *self._chain)
+        self.faces = faces
 
     def _tick(self, *, sensing: bool) -> None:
         target = self.target
@@ -471,6 +505,13 @@ class BatchedKinematicRobot:
 
     def _sense(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`MediationPhysics.sense` of every robot."""
+        if self.compiled:
+            who, vis = np.empty(self.n, np.int64), np.empty((self.n, 2), np.bool_)
+            limit = 1.0 - self.view_margin
+            kinematic_kernel.sense(self.faces, self.origin, self.pupil, self.cam_pos,
+                                   self.cam_rot, self._cos_tol, limit * self._half_w,
+                                   limit * self._half_h, who, vis)
+            return who, vis
         faces, origin = self.faces, self.origin
         ray = self.pupil - origin
         to = faces - origin[:, None]

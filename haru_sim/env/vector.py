@@ -23,6 +23,12 @@ it, open and closed loop), with one difference, the motors:
   joints agree at rest and on slow pursuits (median difference under 1 % of a range) and
   differ during saccades, where the servo trails the ramp (``tests/env/test_vector.py``
   asserts at least 97 %, a median under 0.01 and a maximum under 0.5).
+- **Compiled motor loop.** With numba installed (``pip install haru-sim[fast]``) the motor
+  ticks and the gaze geometry of all N robots run in one compiled loop
+  (:mod:`haru_sim.env.kinematic_kernel`, the same arithmetic as the NumPy path, which is used
+  without numba; the two agree to 1e-12, a test): about six times less time per step at
+  N = 64 and 100 Hz motor ticks. The first vector env of a machine compiles it (seconds;
+  numba caches the result on disk).
 - **What is vectorised.** The motors and gaze geometry of all N robots, the gaze and
   head-motion reward (the single env's functions, :mod:`haru_sim.env.reward`, on arrays),
   the observation's blocks and the infos. What stays per sub-environment is the single

@@ -13,7 +13,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import haru_sim.env  # noqa: F401  (registers the env)
-from haru_sim.env import HaruMediationEnv
+from haru_sim.env import HaruMediationEnv, kinematic_kernel
 from haru_sim.env.physics import BatchedKinematicRobot, MediationPhysics
 from haru_sim.env.vector import MediationVectorEnv
 from haru_sim.errors import ConfigError
@@ -276,3 +276,47 @@ def test_sb3_adapter_trains_ppo(tiny_corpus, tiny_annotations):
     model.learn(total_timesteps=2 * 16 * N)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (N, 2)
+
+
+@pytest.mark.skipif(not kinematic_kernel.AVAILABLE, reason="numba is not installed")
+@pytest.mark.parametrize("motor_rate_hz", [100.0, 20.0])
+def test_compiled_motor_loop_equals_the_numpy_one(motor_rate_hz):
+    """numba's loop (haru_sim.env.kinematic_kernel) against the NumPy path, step for step,
+    with moving faces, target switches and joint goals: joints, gaze geometry, head travel to
+    1e-12; whom the gaze is on and the faces in view exactly."""
+    physics = MediationPhysics(mode="kinematic", motor_rate_hz=motor_rate_hz)
+    n = 12
+    fast = BatchedKinematicRobot(physics, n)
+    slow = BatchedKinematicRobot(physics, n, compiled=False)
+    assert fast.compiled and not slow.compiled
+    rng = np.random.default_rng(1)
+    home = np.array([[0.6, 0.5, 0.25], [0.6, -0.5, 0.25]])
+    for robots in (fast, slow):
+        for i in range(n):
+            robots.reset(i, home)
+    targets = rng.integers(0, 3, n)
+    for k in range(200):
+        if k % 7 == 0:
+            targets = rng.integers(0, 3, n)
+        faces = home + rng.normal(0.0, 0.03, (n, 2, 3))
+        goals = rng.uniform(-0.5, 0.5, (n, 7)) if k % 50 > 45 else None
+        got, want = fast.step(targets, goals, faces, 0.05), slow.step(targets, goals, faces, 0.05)
+        np.testing.assert_array_equal(got[0], want[0])  # looked at
+        np.testing.assert_array_equal(got[1], want[1])  # faces in view
+        for a, b in zip(got[2:], want[2:], strict=True):  # head travel, observed joints
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        for name in ("q", "setpoint", "goal", "origin", "eye_rot", "pupil", "cam_pos", "cam_rot"):
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0,
+                                       atol=1e-12, err_msg=f"{name} at step {k}")
+
+
+@pytest.mark.parametrize("response", ["open_loop", "closed_loop"])
+def test_trajectories_equal_single_envs_without_numba(tiny_corpus, tiny_annotations, response,
+                                                      monkeypatch):
+    """The NumPy motor loop (where numba is absent) gives the single envs' trajectories too."""
+    monkeypatch.setattr(kinematic_kernel, "AVAILABLE", False)
+    kw = _kw(tiny_corpus, tiny_annotations, response=response)
+    venv = MediationVectorEnv(N, **kw)
+    assert not venv.robots.compiled
+    singles = [HaruMediationEnv(**kw) for _ in range(N)]
+    assert _compare(venv, singles, seed=11, steps=200, mode=venv.config.action_mode) >= N

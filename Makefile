@@ -47,9 +47,9 @@ clean:
 # built into the user cache on first use (haru_sim/env/builtin_data.py).
 MODEL := assets/mmvap/synth_audio_face/model.pt
 data: $(STAMP)
-	test -f corpora/synth60/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth60 --minutes 60 --seed 0 --faces
+	test -f corpora/synth60/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth60 --minutes 60 --seed 0 --timing mediation_rich --faces
 	$(VENV)/bin/haru-sim corpus faces corpora/synth60
 	$(VENV)/bin/haru-sim vap annotate --corpus corpora/synth60 --model $(MODEL) --out corpora/synth60/annotations
-	test -f corpora/synth_dominant/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth_dominant --minutes 30 --seed 2 --dominance 0.8 --faces
+	test -f corpora/synth_dominant/manifest.json || $(VENV)/bin/haru-sim corpus synth --out corpora/synth_dominant --minutes 30 --seed 2 --timing mediation_rich --dominance 0.8 --faces
 	$(VENV)/bin/haru-sim corpus faces corpora/synth_dominant
 	$(VENV)/bin/haru-sim vap annotate --corpus corpora/synth_dominant --model $(MODEL) --out corpora/synth_dominant/annotations

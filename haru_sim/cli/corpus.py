@@ -1,4 +1,4 @@
-"""``haru-sim corpus synth`` and ``haru-sim corpus stats``."""
+"""``haru-sim corpus synth``, ``corpus faces``, ``corpus fit-timing`` and ``corpus stats``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from haru_sim.errors import ConfigError
+
+#: The named timings of ``corpus synth --timing`` (haru_sim.dialogue.synth.timing.TIMING_PRESETS;
+#: repeated here so that building the parser imports no numpy; a test keeps them equal).
+TIMING_PRESETS = ("switchboard", "mediation_rich")
 
 # Timing and cue knobs exposed on the command line: (option, dataclass field, help).
 _TIMING_KNOBS = [
@@ -41,6 +45,15 @@ def register(subparsers) -> None:
     s.add_argument("--only-splits", default=None,
                    help="comma-separated splits to synthesise (e.g. test): the same sessions as "
                         "the whole corpus has in them; the manifest names the ones left out")
+    s.add_argument("--timing", default="switchboard", choices=TIMING_PRESETS,
+                   help="named timing the knobs below start from: switchboard (the default, "
+                        "fitted to Switchboard train by `corpus fit-timing`) or mediation_rich "
+                        "(short turns, many long silences: the timing of the corpora made "
+                        "before the fit, synth60 and the demo's; default %(default)s)")
+    s.add_argument("--cue-strength", type=float, default=None,
+                   help="scale every cue knob of the defaults by this factor in [0, 1] "
+                        "(intonation, mouth, gaze, nod = S; inhalation = 0.5 S); the cue "
+                        "options below override single knobs")
     for opt, _, h in _TIMING_KNOBS + _CUE_KNOBS:
         s.add_argument(opt, type=float, default=None, help=h)
     s.add_argument("--faces", action="store_true",
@@ -56,6 +69,18 @@ def register(subparsers) -> None:
                         "slower; the table's pixel error is in haru_sim/robot/face_table.py)")
     f.add_argument("--split", default=None, help="only this split (train, validation, test)")
     f.set_defaults(func=_faces)
+    ft = sub.add_parser("fit-timing",
+                        help="fit the synthetic timing's turn length and long-silence rate to "
+                             "Switchboard train and print the fitted TimingConfig values")
+    ft.add_argument("--swb", default=None,
+                    help="Switchboard train.jsonl.gz (default: the shipped haru_sim/data/swb)")
+    ft.add_argument("--hours", type=float, default=5.0,
+                    help="hours of timing-only dialogue per candidate (default 5)")
+    ft.add_argument("--seed", type=int, default=0, help="seed of the candidates' samples")
+    ft.add_argument("--max-evals", type=int, default=100,
+                    help="Nelder-Mead evaluations (default 100)")
+    ft.add_argument("--json", type=Path, default=None, help="also write the fit as JSON")
+    ft.set_defaults(func=_fit_timing)
     t = sub.add_parser("stats", help="turn-taking statistics beside Switchboard and published figures")
     t.add_argument("dir", help="corpus folder (with manifest.json)")
     t.add_argument("--swb", default=None, help="Switchboard train.jsonl.gz (default: the shipped haru_sim/data/swb)")
@@ -66,14 +91,17 @@ def register(subparsers) -> None:
 
 
 def _synth(args: argparse.Namespace) -> int:
-    from haru_sim.dialogue.synth import CueConfig, SynthConfig, TimingConfig, synthesize_corpus
+    from haru_sim.dialogue.synth import CueConfig, SynthConfig, synthesize_corpus
+    from haru_sim.dialogue.synth.cues import scaled_cues
+    from haru_sim.dialogue.synth.timing import timing_preset
 
-    timing = replace(TimingConfig(), **{f: getattr(args, o[2:].replace("-", "_"))
-                                        for o, f, _ in _TIMING_KNOBS
-                                        if getattr(args, o[2:].replace("-", "_")) is not None})
-    cues = replace(CueConfig(), **{f: getattr(args, o[2:].replace("-", "_"))
-                                   for o, f, _ in _CUE_KNOBS
-                                   if getattr(args, o[2:].replace("-", "_")) is not None})
+    timing = replace(timing_preset(args.timing),
+                     **{f: getattr(args, o[2:].replace("-", "_")) for o, f, _ in _TIMING_KNOBS
+                        if getattr(args, o[2:].replace("-", "_")) is not None})
+    base_cues = CueConfig() if args.cue_strength is None else scaled_cues(args.cue_strength)
+    cues = replace(base_cues, **{f: getattr(args, o[2:].replace("-", "_"))
+                                 for o, f, _ in _CUE_KNOBS
+                                 if getattr(args, o[2:].replace("-", "_")) is not None})
     cfg = SynthConfig(timing=timing, cues=cues, dialogue_minutes=args.dialogue_minutes)
     fractions = _fractions(args.splits)
     cfg.validate()
@@ -196,4 +224,28 @@ def _stats(args: argparse.Namespace) -> int:
         else:
             print(f"(Switchboard not found at {train}: showing the corpus alone)")
     print(format_table(sample, ref, val))
+    return 0
+
+
+def _fit_timing(args: argparse.Namespace) -> int:
+    import json
+
+    from haru_sim.dialogue.stats import DEFAULT_SWB, switchboard_sample
+    from haru_sim.dialogue.synth.fit import fit_as_dict, fit_timing, format_fit
+
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    ref = switchboard_sample(Path(args.swb) if args.swb else DEFAULT_SWB)
+    print(f"Switchboard train: {ref.dialogues} calls, {ref.hours:.1f} h; fitting "
+          f"({args.max_evals} evaluations at most)", flush=True)
+    def progress(i: int, loss: float) -> None:
+        if i % 20 == 0:
+            print(f"  candidate {i}: loss {loss:.4f}", flush=True)
+
+    fit = fit_timing(ref, hours=args.hours, seed=args.seed, max_evals=args.max_evals,
+                     progress=progress)
+    print(format_fit(fit))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(fit_as_dict(fit), indent=1) + "\n")
     return 0

@@ -49,6 +49,8 @@ PAUSE_MAX = 3.0
 BC_MAX = 1.0
 BC_CLEAR = 1.0
 LONG_SILENCE = 2.5
+#: The default synthetic timing's fit target: turn lengths within this KS of Switchboard train.
+TURN_KS_TARGET = 0.15
 
 def _default_swb() -> Path:
     from haru_sim.dialogue.switchboard import swb_root
@@ -67,11 +69,11 @@ PUBLISHED = {
     "overlap_share": "large share (SWB 38 %)",
     "ipu_median_s": "SWB 1.29",
     "pause_median_ms": "SWB 508; typical 250-500",
-    "turn_mean_s": "~2 in many corpora",
+    "turn_mean_s": "SWB 10.9; ~2 in many corpora",
     "backchannels_per_h": "SWDA 279, CANDOR ~1000",
     "bc_median_s": "SWDA 0.40",
     "planted_bc_per_h": "SWDA 279, CANDOR ~1000",
-    "long_silences_per_h": "4 s feels very long",
+    "long_silences_per_h": "SWB 3.3; 4 s feels very long",
 }
 
 
@@ -284,8 +286,15 @@ def format_table(corpus: TimingSample, ref: TimingSample | None = None,
         cells = "".join(f"{fmt(d, key, f):>12}" for _, d in cols)
         lines.append(f"{label:<28}{cells}   {PUBLISHED.get(key, '')}")
     if ref is not None:
+        ks = ks_distances(corpus, ref)
         lines.append("")
         lines.append("KS distance vs Switchboard train (two-sample)")
-        for name, v in ks_distances(corpus, ref).items():
+        for name, v in ks.items():
             lines.append(f"  {name:<26}{v:>12.3f}")
+        # The two figures the default timing is fitted to (haru_sim/dialogue/synth/fit.py).
+        rate, ref_rate = cols[0][1]["long_silences_per_h"], cols[1][1]["long_silences_per_h"]
+        lines += ["", f"turn length KS vs Switchboard train: {ks['turns']:.3f} (the default "
+                      f"timing's target: <= {TURN_KS_TARGET:g})",
+                  f"long silences >= {LONG_SILENCE:g} s per hour: {rate:.1f} (Switchboard "
+                  f"train {ref_rate:.1f}, {corpus.long_silences} in {corpus.hours:.2f} h)"]
     return "\n".join(lines)

@@ -17,9 +17,12 @@ folder of the user cache, which is built the first time it is asked for:
    ``precomputed`` perception has its inputs.
 
 It takes about half a minute on two cores (``synth_small``: 5 sessions of 63 s; 3 train, 1
-validation, 1 test) and is deterministic: the same files, byte for byte, on every build
-(tested). The bigger corpora ``make data`` writes (``corpora/synth60``, 60 minutes, for RL;
-``corpora/synth_dominant``) are named by the ``synth60`` and ``dominant_speaker`` presets.
+validation, 1 test) and is deterministic. Its timing is the default one, fitted to Switchboard
+(turns of about 10 s, a few long silences an hour), so its episodes hold few mediation
+opportunities (the demo's corpus, preset ``mediation_rich``, is the one with many). A build
+writes the same files, byte for byte, every time (tested). The bigger corpora ``make data``
+writes (``corpora/synth60``, 60 minutes, for RL; ``corpora/synth_dominant``; both with the
+mediation-rich timing) are named by the ``synth60`` and ``dominant_speaker`` presets.
 
 Where: ``$HARU_SIM_CACHE`` if set, else ``platformdirs.user_cache_dir("haru-sim")``
 (:func:`haru_sim.paths.cache_root`); the corpus
@@ -73,8 +76,10 @@ class BuiltinCorpus:
 BUILTIN: dict[str, BuiltinCorpus] = {
     "synth_small": BuiltinCorpus(minutes=5.25, dialogue_minutes=1.05, seed=0,
                                  # v2: annotations carry p_silence; face crops interpolated
-                                 # from the render table (haru_sim.robot.face_table)
-                                 version=2),
+                                 # from the render table (haru_sim.robot.face_table).
+                                 # v3: the default timing fitted to Switchboard train (turns
+                                 # of about 10 s, few long silences; haru_sim.dialogue.synth.fit)
+                                 version=3),
 }
 
 

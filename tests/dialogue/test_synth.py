@@ -101,6 +101,44 @@ def test_timing_interruptions_and_dominance():
     assert 0.4 < share[0] < 0.6 and share[1] > share[0] + 0.1
 
 
+def test_timing_presets():
+    """The mediation-rich timing is the one every corpus made before the Switchboard fit has
+    (corpora/synth60, the demo's): all its fields, literally, so that those corpora keep their
+    meaning when the defaults move."""
+    from dataclasses import asdict
+
+    from haru_sim.cli.corpus import TIMING_PRESETS as CLI_PRESETS
+    from haru_sim.dialogue.synth.timing import TIMING_PRESETS, timing_preset
+
+    assert CLI_PRESETS == TIMING_PRESETS
+    assert timing_preset("switchboard") == TimingConfig()
+    assert asdict(timing_preset("mediation_rich")) == {
+        "offset_loc": 0.06, "offset_scale": 0.2, "offset_wide_p": 0.69, "offset_wide_loc": -0.41,
+        "offset_wide_scale": 0.81, "pause_shape": 1.16, "pause_scale": 0.375, "ipu_mu": -0.1,
+        "ipu_sigma": 0.85, "later_ipu_mu": -0.7, "later_ipu_sigma": 0.9, "ipu_min": 0.25,
+        "ipu_max": 8.0, "first_ipu_min": 1.05, "ipus_per_turn": 1.7,
+        "backchannels_per_hour": 300.0, "bc_mu": -0.89, "bc_sigma": 0.4, "bc_max": 0.9,
+        "interruption_p": 0.05, "interruption_overlap": (0.2, 0.6), "long_silence_p": 0.01,
+        "long_silence_range": (2.5, 6.0), "question_p": 0.15, "dominance": 0.5,
+        "start_silence": 0.5}
+    with pytest.raises(ConfigError, match="mediation_rich"):
+        timing_preset("fast")
+
+
+def test_scaled_cues():
+    from haru_sim.dialogue.synth.cues import SCALED_CUES, scaled_cues
+
+    assert scaled_cues(1.0) == CueConfig()
+    weak = scaled_cues(0.25)
+    assert (weak.intonation, weak.inhalation, weak.mouth, weak.gaze, weak.nod) == (
+        0.25, 0.125, 0.25, 0.25, 0.25)
+    assert weak.tail_s == CueConfig().tail_s  # shapes are not strengths
+    assert all(getattr(scaled_cues(0.0), k) == 0.0 for k in SCALED_CUES)
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="cue strength"):
+            scaled_cues(bad)
+
+
 def test_bad_knobs_are_config_errors():
     with pytest.raises(ConfigError):
         SynthConfig(cues=CueConfig(gaze=1.5)).validate()

@@ -30,7 +30,7 @@ person's left, positive pitch is head down, so a nod is a positive pitch excursi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.signal import butter, sosfilt
@@ -58,6 +58,21 @@ class CueConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ConfigError(f"cue strength {name} must be in [0, 1], got {v}")
+
+
+#: The cue knobs one overall strength scales (:func:`scaled_cues`).
+SCALED_CUES = ("intonation", "inhalation", "mouth", "gaze", "nod")
+
+
+def scaled_cues(strength: float, base: CueConfig | None = None) -> CueConfig:
+    """Every cue knob of ``base`` (default: the full-strength defaults) times ``strength`` in
+    [0, 1]: 1 gives ``base`` (intonation, mouth, gaze and nod 1, inhalation 0.5), 0 a corpus
+    with no planted cue (the voice activity alone says who will speak). The difficulty knob of
+    the synthetic corpus (``corpus synth --cue-strength``)."""
+    base = base or CueConfig()
+    if not 0.0 <= strength <= 1.0:  # NaN fails too
+        raise ConfigError(f"cue strength must be in [0, 1], got {strength}")
+    return replace(base, **{k: getattr(base, k) * strength for k in SCALED_CUES})
 
 
 def _pyworld():

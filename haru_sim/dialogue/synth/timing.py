@@ -22,7 +22,7 @@ redrawn, which moves the measured distribution up by ~0.15 s from the planned on
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -39,30 +39,37 @@ class TimingConfig:
     """Knobs of the turn-taking process (seconds unless named otherwise).
 
     Defaults fitted to Switchboard train (1,283 calls) with the definitions of
-    :mod:`haru_sim.dialogue.stats`: timing-only samples (4 h per candidate, fixed seed), a
-    Nelder-Mead then a random local search on KS(offsets) + KS(pauses) + 0.5 KS(IPUs) plus a
-    penalty on the offset peak's distance from Switchboard's; after overlap redrawing was added
-    the offset mixture was re-fitted alone. The backchannel placement density was scaled until
-    the planted rate matched ``backchannels_per_hour`` in the full pipeline.
+    :mod:`haru_sim.dialogue.stats`, in two fits. The first set the offsets, pauses, first IPUs
+    and backchannels: timing-only samples (4 h per candidate, fixed seed), Nelder-Mead then a
+    random local search on KS(offsets) + KS(pauses) + 0.5 KS(IPUs) plus a penalty on the offset
+    peak's distance from Switchboard's; the backchannel placement density was scaled until the
+    planted rate matched ``backchannels_per_hour`` in the full pipeline. Its turns were set by
+    hand to the 1-4 s most corpora show (3.2 s; Switchboard's average 10.9 s, KS 0.38), which
+    gave about 40 long mutual silences an hour (Switchboard 3.3): that timing is kept as the
+    named preset ``mediation_rich`` (:data:`MEDIATION_RICH`, :func:`timing_preset`).
 
-    Check on 5 h timing-only samples (seeds 1-3): KS offsets 0.023-0.037, pauses 0.025-0.030,
-    IPUs 0.126-0.132, backchannel lengths 0.11-0.13; offset kernel peak 130-155 ms (SWB 150);
-    36-37 % of transfers overlapped (SWB 38 %); IPU median 1.14 s (SWB 1.29 s: the turn-initial
-    IPU must exceed 1 s and later ones are short, a compromise with 1-4 s turns); turn mean
-    3.15 s. Over 30 seeds of 30-minute timing-only corpora (~360 pauses, ~500 transfers): peak
-    60-225 ms, KS offsets <= 0.072 (mean 0.049), KS pauses <= 0.076.
-
-    Turn length is NOT fitted to Switchboard (its turns average 10.9 s on this definition:
-    telephone narratives); ``ipus_per_turn`` sets it to the 1-4 s most corpora show
-    (about 2 s, docs/references.md), so there are more floor transfers per hour than in Switchboard.
+    The second (``haru-sim corpus fit-timing``, :mod:`haru_sim.dialogue.synth.fit`: 5 h per
+    candidate, seed 0, a grid then Nelder-Mead, 5 parameters) fitted the turn length and the
+    long-silence rate: ``ipus_per_turn`` 1.7 -> 4.064, ``later_ipu_mu`` -0.70 -> 0.172 and
+    ``later_ipu_sigma`` 0.90 -> 0.85 (later IPUs as long as Switchboard's, not short tails),
+    ``offset_wide_p`` 0.69 -> 0.703, ``offset_wide_scale`` 0.81 -> 0.595 (a thinner offset
+    tail: most long silences were late floor transfers), ``long_silence_p`` 0.01 -> 0.001.
+    Check on fresh 5 h samples (seeds 1-3) against Switchboard train: KS turns 0.065-0.077
+    (turn mean 8.6-8.9 s, median 6.0-6.4 s; Switchboard 10.9 / 5.6 s), long silences 4.0-5.0
+    an hour (Switchboard 3.3), KS offsets 0.089-0.091, pauses 0.024-0.031, IPUs 0.126-0.130
+    (IPU median 0.96 s; Switchboard 1.29 s), 45-46 % of transfers overlapped (Switchboard 38 %),
+    offset peak 65-115 ms (Switchboard 150 ms). The offsets are a little worse than the first
+    fit's (KS 0.023-0.037, 36-37 % overlapped): Switchboard has 10 offsets over 2.5 s an hour
+    but most hold a short IPU of one speaker and are no mutual silence, which this process does
+    not plant, so its offset tail is thinner than Switchboard's to match the silence rate.
     """
 
     # Floor-transfer offset: logistic(loc, scale) with prob 1 - wide_p, else logistic(wide_loc, wide_scale).
     offset_loc: float = 0.06
     offset_scale: float = 0.20
-    offset_wide_p: float = 0.69
+    offset_wide_p: float = 0.703
     offset_wide_loc: float = -0.41
-    offset_wide_scale: float = 0.81
+    offset_wide_scale: float = 0.595
     # Same-speaker pause = 0.18 + gamma(pause_shape, pause_scale), kept under 2.9 s.
     pause_shape: float = 1.16
     pause_scale: float = 0.375
@@ -71,13 +78,13 @@ class TimingConfig:
     # is measured); later IPUs of a turn use (later_ipu_mu, later_ipu_sigma).
     ipu_mu: float = -0.10
     ipu_sigma: float = 0.85
-    later_ipu_mu: float = -0.70
-    later_ipu_sigma: float = 0.90
+    later_ipu_mu: float = 0.172
+    later_ipu_sigma: float = 0.85
     ipu_min: float = 0.25
     ipu_max: float = 8.0
     first_ipu_min: float = 1.05
     # Mean IPUs per turn (1 + geometric).
-    ipus_per_turn: float = 1.7
+    ipus_per_turn: float = 4.064
     # Backchannels: planted rate per hour of dialogue (300: SWDA val labels 279/h, SWB train's
     # VAP-rule count 258/h; CANDOR ~1,000/h is the knob's other end); length lognormal, median exp(-0.89) = 0.41 s
     # and sigma 0.40: SWDA val b acts have median 0.40 s, the VAP-rule ones in SWB train 0.43 s
@@ -89,7 +96,7 @@ class TimingConfig:
     # Share of transfers that are interruptions / long mutual silences; questions among turn ends.
     interruption_p: float = 0.05
     interruption_overlap: tuple[float, float] = (0.2, 0.6)
-    long_silence_p: float = 0.01
+    long_silence_p: float = 0.001
     long_silence_range: tuple[float, float] = (2.5, 6.0)
     question_p: float = 0.15
     # Dominance of A, 0.5 = balanced: A's turns get 2*dominance times the extra IPUs and IPUs
@@ -109,6 +116,34 @@ class TimingConfig:
             raise ConfigError(f"backchannels_per_hour must be in [0, 3600], got {self.backchannels_per_hour}")
         if not 1 <= self.ipus_per_turn <= 100:
             raise ConfigError(f"ipus_per_turn must be in [1, 100], got {self.ipus_per_turn}")
+
+
+#: The mediation-rich timing: the hand-set turn lengths of the corpora made before the
+#: Switchboard fit (``corpora/synth60``, the shipped models' training corpus, the demo's
+#: evaluation corpora). Short turns (about 3.2 s, 1.7 IPUs) and a heavy offset tail give about
+#: three times Switchboard's floor transfers per hour and about 40 long mutual silences per
+#: hour (Switchboard 3.3): many events for a mediator to act on. Only these fields differ from
+#: the Switchboard-fitted defaults.
+MEDIATION_RICH: dict[str, float] = {
+    "ipus_per_turn": 1.7,
+    "later_ipu_mu": -0.70,
+    "later_ipu_sigma": 0.90,
+    "offset_wide_p": 0.69,
+    "offset_wide_scale": 0.81,
+    "long_silence_p": 0.01,
+}
+#: Named timings: ``switchboard`` (the defaults, fitted to Switchboard train) and
+#: ``mediation_rich`` (:data:`MEDIATION_RICH`).
+TIMING_PRESETS: tuple[str, ...] = ("switchboard", "mediation_rich")
+
+
+def timing_preset(name: str) -> TimingConfig:
+    """The :class:`TimingConfig` of a named timing (:data:`TIMING_PRESETS`)."""
+    if name == "switchboard":
+        return TimingConfig()
+    if name == "mediation_rich":
+        return replace(TimingConfig(), **MEDIATION_RICH)
+    raise ConfigError(f"unknown timing preset {name!r}; valid: {', '.join(TIMING_PRESETS)}")
 
 
 @dataclass

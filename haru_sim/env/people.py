@@ -92,16 +92,19 @@ def _axis_angle(axis: tuple[float, float, float], angle: np.ndarray) -> np.ndarr
 
 
 def mocap_poses(person: Person, yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray,
-                jaw: np.ndarray):
+                jaw: np.ndarray | None):
     """``((head_pos, head_quat), (jaw_pos, jaw_quat))`` of ``Person.set_pose`` for arrays of
-    poses at once (``(n, 3)`` / ``(n, 4)``); the tests check it against ``set_pose``."""
+    poses at once (``(n, 3)`` / ``(n, 4)``); the tests check it against ``set_pose``.
+    ``jaw=None``: the head only (the jaw pair is None)."""
     n = len(yaw)
     local = quat_mul(quat_mul(_axis_angle((0.0, 0.0, 1.0), yaw),
                               _axis_angle((0.0, -1.0, 0.0), pitch)),
                      _axis_angle((1.0, 0.0, 0.0), roll))
     head_q = quat_mul(person._rest_quat["head"][:, None], local)  # (4, n)
-    rot = quat_to_mat(head_q)  # (3, 3, n)
     head_pos = np.repeat(person._rest_pos["head"][None], n, axis=0)
+    if jaw is None:
+        return (head_pos, head_q.T), None
+    rot = quat_to_mat(head_q)  # (3, 3, n)
     jaw_pos = head_pos + np.einsum("ijn,j->ni", rot, person._jaw_offset)
     jaw_q = quat_mul(head_q, _axis_angle((0.0, 1.0, 0.0), np.clip(jaw, 0.0, 1.0) * MAX_JAW_ANGLE))
     return (head_pos, head_q.T), (jaw_pos, jaw_q.T)
@@ -194,7 +197,7 @@ class PeopleAnimator:
         for i, (key, tr) in enumerate(zip(PEOPLE, tracks, strict=True)):
             person = self.scene.people[key]
             yaw, pitch = person.partner_yaw + tr["yaw_from_partner"], -tr["pitch_down"]
-            (head_pos, head_quat), _ = mocap_poses(person, yaw, pitch, tr["roll"], tr["jaw"])
+            (head_pos, head_quat), _ = mocap_poses(person, yaw, pitch, tr["roll"], None)
             quat = head_quat / np.linalg.norm(head_quat, axis=1, keepdims=True)  # as MuJoCo
             rot = quat_to_mat(quat.T)  # (3, 3, n)
             out[:, i] = head_pos + np.einsum("ijn,j->ni", rot, person._face_local)

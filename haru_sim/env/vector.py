@@ -179,6 +179,13 @@ class MediationVectorEnv(VectorEnv):
         self.source = DialogueSource(cfg)
         self.tasks = [MediationTask(cfg, self._perception(), self.scoring_config)
                       for _ in range(n)]
+        # One per-dialogue cache of perception rows for all sub-environments (as large as
+        # theirs together): a dialogue's annotation is read once, not once per sub-env.
+        caches = [t.perception._cache for t in self.tasks if hasattr(t.perception, "_cache")]
+        if caches:
+            caches[0].size *= len(caches)
+            for t in self.tasks:
+                t.perception._cache = caches[0]
         self.single_observation_space = observation_space(cfg.obs_mode)
         self.single_action_space = action_space(cfg.action_mode)
         self.observation_space = batch_space(self.single_observation_space, n)

@@ -5,11 +5,15 @@ interventions than waiting for silence? The demo answers it on held-out syntheti
 conversations, each step skipped when its output is already there (so a rerun is quick and a
 killed run resumes):
 
-1. synthesise the evaluation corpus's test split (``corpus synth --only-splits test``, seed 1,
-   42 minutes split half validation / half test; the shipped model was trained on seed 0, so
-   nothing here was seen). Only the 7 test sessions are written, the same ones the whole
-   corpus has; the validation half is for tuning (``corpus synth`` again without
-   ``--only-splits`` writes it);
+1. synthesise the evaluation corpus's test split into ``corpora/synth_demo`` (``corpus synth
+   --only-splits test``, seed 1, 42 minutes split half validation / half test; the shipped
+   model was trained on seed 0, so nothing here was seen) at the matched difficulty: the
+   mediation-rich timing (many floor transfers and long silences, events for a mediator) and
+   the cue strength :data:`DEMO_CUE_STRENGTH`, at which the shipped model's held-out event
+   scores are near the seed paper's real-data ones (full-strength cues make the corpus too
+   easy). Only the 7 test sessions are written, the same ones the whole corpus has; the
+   validation half, on which the shipped ``agents/*_tuned.yaml`` were tuned, is written by
+   ``corpus synth`` again without ``--only-splits``;
 2. render the test sessions' face crops (``corpus faces --split test``, two worker processes,
    from the face render table, which the first run on a machine renders into the user cache);
 3. run the shipped audio+face MM-VAP over them (what ``vap annotate --split test`` writes: the
@@ -36,6 +40,13 @@ from pathlib import Path
 from haru_sim.paths import MMVAP_AUDIO_FACE, REPO_ROOT, in_checkout
 
 DEFAULT_MODEL = MMVAP_AUDIO_FACE
+#: The demo corpus's difficulty: the cue strength at which the shipped audio+face model's
+#: held-out S/H F1 is nearest the seed paper's real-data 0.85 (docs/figures/cue_strength.py
+#: finds it; docs/figures/cue_strength_events.md), and the mediation-rich timing, whose short
+#: turns and long silences give a mediator something to do in a 60 s window (the
+#: Switchboard-like default timing has about 3 long silences an hour).
+DEMO_CUE_STRENGTH = 0.3
+DEMO_TIMING = "mediation_rich"
 #: The agents the table compares (names in agents/ or paths to YAML specs); the differences
 #: are paired against ``--baseline`` (evaluate's default: reactive_tuned, when evaluated).
 DEFAULT_AGENTS = ("reactive_tuned,last_speaker_tuned,mmvap_tuned,mmvap_blank_tuned,oracle,"
@@ -51,8 +62,13 @@ def _work_root() -> Path:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the main job on the shipped defaults: predictive "
                                     "mediation vs. the reactive silence baseline")
-    p.add_argument("--corpus", type=Path, default=_work_root() / "corpora" / "synth_eval",
+    p.add_argument("--corpus", type=Path, default=_work_root() / "corpora" / "synth_demo",
                    help="evaluation corpus folder, made if missing (default: %(default)s)")
+    p.add_argument("--cue-strength", type=float, default=DEMO_CUE_STRENGTH,
+                   help="cue strength of the corpus it makes (default %(default)s: the matched "
+                        "difficulty, docs/figures/cue_strength_events.md)")
+    p.add_argument("--timing", default=DEMO_TIMING,
+                   help="named timing of the corpus it makes (default %(default)s)")
     p.add_argument("--minutes", type=float, default=42.0, help="minutes of dialogue to make")
     p.add_argument("--corpus-seed", type=int, default=1, help="seed of the evaluation corpus")
     p.add_argument("--model", type=Path, default=DEFAULT_MODEL,
@@ -81,6 +97,8 @@ def _demo(args: argparse.Namespace) -> int:
         steps.append(("synthesise", ["corpus", "synth", "--out", str(corpus),
                                                 "--minutes", str(args.minutes), "--seed",
                                                 str(args.corpus_seed), "--splits", "0,0.5,0.5",
+                                                "--timing", args.timing, "--cue-strength",
+                                                f"{args.cue_strength:g}",
                                                 "--only-splits", "test"]))
     steps += [
         ("faces", ["corpus", "faces", str(corpus), "--split", "test"]),

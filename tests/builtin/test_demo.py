@@ -37,6 +37,9 @@ def test_steps_and_the_agents_they_compare(tmp_path, recorded, capsys):
     synth, faces, annotate, evaluate = recorded
     assert synth[:2] == ["corpus", "synth"] and "--splits" in synth
     assert synth[synth.index("--only-splits") + 1] == "test"  # the demo reads no other split
+    # The matched difficulty: mediation-rich timing, the matched cue strength.
+    assert synth[synth.index("--timing") + 1] == "mediation_rich"
+    assert float(synth[synth.index("--cue-strength") + 1]) == demo.DEMO_CUE_STRENGTH
     assert faces == ["corpus", "faces", str(corpus), "--split", "test"]
     assert annotate[0] == "annotate" and annotate[1] == str(corpus)
     assert evaluate[0] == "evaluate"
@@ -62,7 +65,7 @@ def test_defaults_go_to_the_current_folder_outside_a_checkout(tmp_path, monkeypa
     monkeypatch.setattr(demo, "in_checkout", lambda: False)
     assert demo._work_root() == tmp_path
     args = cli.build_parser().parse_args(["demo"])
-    assert args.corpus == tmp_path / "corpora" / "synth_eval"
+    assert args.corpus == tmp_path / "corpora" / "synth_demo"  # not the older synth_eval
     assert args.out == tmp_path / "out" / "demo"
     assert args.model == haru_sim.paths.MMVAP_AUDIO_FACE
 
@@ -177,3 +180,19 @@ def test_cpu_seconds_counts_the_workers_a_forkserver_has_finished():
         pool.close()
         pool.join()
     assert burnt >= 0.3 and demo.cpu_seconds() - before >= 0.28
+
+
+def test_the_demo_uses_the_matched_cue_strength():
+    """The demo's cue strength is the one the search table calls matched: the searched strength
+    whose held-out S/H weighted F1 is nearest the seed paper's real-data 0.85."""
+    import csv
+
+    from haru_sim.paths import REPO_ROOT
+
+    table = REPO_ROOT / "docs" / "figures" / "cue_strength_events.csv"
+    if not table.exists():
+        pytest.skip(f"{table} is not in this checkout")
+    rows = list(csv.DictReader(table.open()))
+    nearest = min(rows, key=lambda r: (abs(float(r["sh_f1"]) - 0.85), float(r["strength"])))
+    assert float(nearest["strength"]) == demo.DEMO_CUE_STRENGTH
+    assert "mediation_rich" == demo.DEMO_TIMING

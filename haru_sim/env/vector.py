@@ -226,6 +226,9 @@ class MediationVectorEnv(VectorEnv):
         self._closed = cfg.closed_loop
         self._path = "closed" if self._closed else "open"
         self._obs = self._empty_obs()
+        # The blocks' views, taken once (the buffer is never replaced; steps return copies).
+        self._views = {name: (self._obs[name] if isinstance(self._obs, dict)
+                              else self._obs[:, flat_slice(name)]) for name in OBS_BLOCKS}
 
     def _perception(self):
         c = self.config
@@ -486,9 +489,7 @@ class MediationVectorEnv(VectorEnv):
 
     def _block(self, name: str) -> np.ndarray:
         """A writable ``(n, len(block))`` view of block ``name`` in the observation buffer."""
-        if isinstance(self._obs, dict):
-            return self._obs[name]
-        return self._obs[:, flat_slice(name)]
+        return self._views[name]
 
     def _write_obs(self, i: int, blocks: tuple[np.ndarray, ...]) -> None:
         for name, values in zip(OBS_BLOCKS, blocks, strict=True):

@@ -108,7 +108,7 @@ def config_from_args(args: argparse.Namespace):
         latencies=_values(args.latencies, "--latencies", d.latencies),
         map_qualities=_values(args.map_qualities, "--map-qualities", d.map_qualities),
         map_dialogues=args.map_dialogues, mediator=args.mediator, baseline=args.baseline,
-        va_only_mediator=d.va_only_mediator, tune_preset=args.tune_preset,
+        tune_preset=args.tune_preset,
         tune_corpus=args.tune_corpus, tune_split=args.tune_split,
         tune_dialogues=args.tune_dialogues, event_train_calls=args.event_train_calls,
         retune_baseline_per_latency=not args.no_baseline_retune, agents_dir=args.agents_dir,

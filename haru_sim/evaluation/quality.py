@@ -120,7 +120,6 @@ class QualityConfig:
     map_dialogues: int = 20  # the first N of the curve's calls
     mediator: str = "agents/mmvap_tuned_swb.yaml"  # the base preset tuned at each point
     baseline: str = "agents/reactive_tuned_swb.yaml"
-    va_only_mediator: str = "agents/mmvap_tuned_swb.yaml"  # already tuned on train, va_only
     oracle: str = "oracle"
     ceiling: str = "ceiling"
     tune_preset: str = "switchboard"
@@ -432,8 +431,6 @@ def _agents_of(point: Point, cfg: QualityConfig, tuned: Mapping[str, str]) -> tu
     base = cfg.baseline
     if point.latency_s and cfg.retune_baseline_per_latency:
         base = tuned[f"baseline_lat{point.latency_s:g}"]
-    if point.kind == "va_only":
-        return cfg.va_only_mediator, base
     if point.kind in ("oracle", "ceiling"):
         return getattr(cfg, point.kind), base
     # open-loop points run the preset tuned under cfg.response
@@ -460,7 +457,7 @@ def run_quality(cfg: QualityConfig, out_dir: str | Path = "out/quality", *,
     out.mkdir(parents=True, exist_ok=True)
     fig_dir = Path(figures) if figures is not None else out
     resolver = SpecResolver()
-    for a in {cfg.mediator, cfg.baseline, cfg.va_only_mediator, cfg.oracle, cfg.ceiling}:
+    for a in {cfg.mediator, cfg.baseline, cfg.oracle, cfg.ceiling}:
         resolver.agent(a)  # an unknown agent fails before anything runs
     dialogues = select_dialogues(None, cfg.dialogues, preset=cfg.preset, corpus=cfg.corpus,
                                  split=cfg.split, overrides=cfg.overrides)
@@ -493,7 +490,7 @@ def run_quality(cfg: QualityConfig, out_dir: str | Path = "out/quality", *,
     points = curve_points(cfg)
     tuned: dict[str, str] = {}
     for p in points:
-        if p.kind in ("ladder", "backbone") and p.response == cfg.response:
+        if p.kind in ("ladder", "backbone", "va_only") and p.response == cfg.response:
             tuned[p.slug] = tuned_preset(f"mmvap_{p.slug}", cfg.mediator, cfg.mediator_grid,
                                          _env(p, cfg), **common)
     curve = _evaluate(points, dialogues, plan, tuned, perception, cfg, out, workers=workers,
@@ -704,11 +701,13 @@ def curve_markdown(results: Sequence[PointResult], cfg: QualityConfig,
         lines += ["Made by (from the repository root):", "", "```bash", command, "```", ""]
     lines += [
         f"Preset {cfg.preset}, corpus {cfg.corpus or 'the preset'} ({cfg.split} split), the "
-        f"first {first.dialogues} calls, {cfg.max_windows} window(s) each, seeds "
+        f"first {cfg.dialogues} calls ({first.dialogues} of them at least one window long), "
+        f"{cfg.max_windows} window(s) each, seeds "
         f"{','.join(map(str, cfg.seeds))}; the mediator tuned at every calibrated point on "
         f"{cfg.tune_dialogues} {cfg.tune_split} calls of {cfg.tune_corpus or 'the preset'} by "
-        f"`haru-sim tune` (grid {_grid_text(cfg.mediator_grid)}, objective `{cfg.objective}`; "
-        f"presets in `{cfg.agents_dir}/`); the baseline `{cfg.baseline}`; both under the same "
+        f"`haru-sim tune` (grid {_grid_text(cfg.mediator_grid)}, objective `{cfg.objective}`, "
+        f"from `{cfg.mediator}`; presets in `{cfg.agents_dir}/`), the VA-only point's too; the "
+        f"baseline `{cfg.baseline}`; both under the same "
         "perception, paired per call. S/H, S-pred, BC-pred: weighted F1 of the point's "
         "perception on the same validation calls (whole calls), thresholds tuned on "
         f"{cfg.event_train_calls} {cfg.tune_split} calls. Each cell: mediator - baseline "

@@ -171,15 +171,27 @@ class MediationPhysics:
             return
         r, s = self.robot, self.scene
         m, d = s.model, s.data
-        for _ in range(r.ticks_for(seconds)):
-            if r._target_name is not None:  # track the person's face where it is now
-                r.controller.set_target(r.target_point(r._target_name))
-            setpoint = r.controller.update(r.tick)
-            d.qpos[s.qpos_adr] = np.minimum(np.maximum(setpoint, s.lows), s.highs)
+        ctrl, qpos, lows, highs, tick = r.controller._ctrl, self._qpos, s.lows, s.highs, r.tick
+        if ctrl is None or self._qpos_index != slice(None):  # scattered joints: the long way
+            for _ in range(r.ticks_for(seconds)):
+                if r._target_name is not None:  # track the person's face where it is now
+                    r.controller.set_target(r.target_point(r._target_name))
+                setpoint = r.controller.update(r.tick)
+                d.qpos[s.qpos_adr] = np.minimum(np.maximum(setpoint, s.lows), s.highs)
+                d.qvel[s.dof_adr] = 0.0
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_camlight(m, d)
+                d.time += r.tick
+            return
+
+        def put_joints() -> None:  # the joints on the tick's setpoints (ctrl holds them)
+            np.minimum(np.maximum(ctrl, lows), highs, out=qpos)
             d.qvel[s.dof_adr] = 0.0
             mujoco.mj_kinematics(m, d)
             mujoco.mj_camlight(m, d)
-            d.time += r.tick
+            d.time += tick
+
+        r.controller.drive(r.ticks_for(seconds), tick, put_joints, track=r.tracked_sites())
 
     def sense(self) -> tuple[int, tuple[bool, bool]]:
         """``(who the gaze is on: -1 / 0 = A / 1 = B, (face A in view, face B in view))``.

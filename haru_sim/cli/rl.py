@@ -203,10 +203,12 @@ def _model_names(name: str, models: list[Path]) -> list[str]:
     or ``name_<i>`` when run folders repeat."""
     if len(models) == 1:
         return [name]
-    # best/best_model.zip and checkpoints/*.zip name their run folder, one level up.
-    runs = [m.parent.parent if m.parent.name in ("best", "checkpoints") else m.parent
-            for m in models]
-    tags = [r.name for r in runs]
+    # best/best_model.zip and checkpoints/*.zip name their run folder, one level up;
+    # imitation/bc_model.zip (the clone a run started from) too, as <run>_bc.
+    runs = [m.parent.parent if m.parent.name in ("best", "checkpoints", "imitation")
+            else m.parent for m in models]
+    tags = [r.name + ("_bc" if m.parent.name == "imitation" else "")
+            for r, m in zip(runs, models, strict=True)]
     if len(set(tags)) < len(tags):
         tags = [str(i) for i in range(len(models))]
     return [f"{name}_{t}" for t in tags]

@@ -126,3 +126,13 @@ def test_imitation_needs_a_policy_gradient_learner(corpus, tmp_path):
     with pytest.raises(ConfigError, match="imitation"):
         train_rl("dqn", out_dir=tmp_path / "dqn", timesteps=10,
                  overrides={**ENV, "corpus": str(corpus), "imitation": {"teacher": "reactive"}})
+
+
+def test_rl_eval_names_a_clone_after_its_run():
+    from pathlib import Path
+
+    from haru_sim.cli.rl import _model_names
+
+    models = [Path("r/seed_0/model.zip"), Path("r/seed_1/model.zip"),
+              Path("r/seed_0/imitation/bc_model.zip")]
+    assert _model_names("ppo", models) == ["ppo_seed_0", "ppo_seed_1", "ppo_seed_0_bc"]

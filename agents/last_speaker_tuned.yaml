@@ -1,5 +1,5 @@
-# Written by `haru-sim tune` from agent 'last_speaker': the best of 5 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents /work/main/out/e/tuned/last_speaker_tuned.yaml`.
+# Written by `haru-sim tune` from agent 'last_speaker': the best of 6 grid trials on the validation split
+# (never the test split). Evaluate it with `haru-sim evaluate --agents out/s/tuned/last_speaker_tuned.yaml`.
 description: last_speaker tuned by haru-sim tune on validation (gaze_correctness +
   mediation_recall - inappropriate_rate)
 policy: last_speaker
@@ -12,13 +12,13 @@ provenance:
   tool: haru-sim tune
   command: haru-sim tune --agent last_speaker --split validation --seeds 0 --objective
     'gaze_correctness + mediation_recall - inappropriate_rate' --preset default --corpus
-    corpora/synth_eval --set annotations=corpora/synth_eval/annotations --workers
-    2 --no-progress --out /work/main/out/e/tune_last_speaker --write /work/main/out/e/tuned/last_speaker_tuned.yaml
-  date: '2026-12-16T17:42:12+00:00'
+    corpora/synth_demo --set annotations=corpora/synth_demo/annotations --workers
+    2 --no-progress --out out/s/tune_last_speaker --write out/s/tuned/last_speaker_tuned.yaml
+  date: '2026-12-16T20:39:45+00:00'
   base_agent: last_speaker
   base_preset: last_speaker
   env_preset: default
-  corpus: corpora/synth_eval
+  corpus: corpora/synth_demo
   split: validation
   dialogues:
   - synth-1-0001
@@ -31,7 +31,7 @@ provenance:
   seeds:
   - 0
   env_overrides:
-    annotations: corpora/synth_eval/annotations
+    annotations: corpora/synth_demo/annotations
   objective: gaze_correctness + mediation_recall - inappropriate_rate
   direction: maximize
   constraints: []
@@ -39,28 +39,30 @@ provenance:
   search_space:
     silence_threshold_s:
     - null
+    - 0.5
     - 1.0
     - 1.5
     - 2.0
     - 2.5
-  trials: 5
-  feasible_trials: 4
-  best_value: 1.2314058807586556
+  trials: 6
+  feasible_trials: 5
+  best_value: 1.286452453144858
   best_params:
     silence_threshold_s: 1.0
+  best_at_grid_edge: {}
   best_metrics:
-    gaze_correctness: 0.8046408649525439
-    mediation_recall: 0.7692307692307693
-    inappropriate_rate: 0.3424657534246575
-    interventions: 3.476190476190476
+    gaze_correctness: 0.801409718102123
+    mediation_recall: 0.8461538461538461
+    inappropriate_rate: 0.3611111111111111
+    interventions: 3.4285714285714284
     opportunities: 0.619047619047619
   best_counts:
     mediation_recall:
-    - 10.0
+    - 11.0
     - 13.0
     inappropriate_rate:
-    - 25.0
-    - 73.0
+    - 26.0
+    - 72.0
   windows: disjoint
   max_windows: null
   episodes_per_trial: 21

@@ -1,11 +1,11 @@
-# Written by `haru-sim tune` from agent 'mmvap': the best of 12 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents /work/main/out/e/tuned/mmvap_tuned.yaml`.
+# Written by `haru-sim tune` from agent 'mmvap': the best of 6 grid trials on the validation split
+# (never the test split). Evaluate it with `haru-sim evaluate --agents out/s/tuned/mmvap_tuned.yaml`.
 description: mmvap tuned by haru-sim tune on validation (gaze_correctness + mediation_recall
   - inappropriate_rate)
 policy: mmvap
 params:
   va_threshold: 0.5
-  hangover_s: 0.1
+  hangover_s: 0.2
   shift_threshold: 0.7
   shift_confirm_s: 0.1
   shift_release: 0.5
@@ -39,15 +39,15 @@ env: {}
 provenance:
   tool: haru-sim tune
   command: haru-sim tune --agent mmvap --split validation --seeds 0 --objective 'gaze_correctness
-    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_eval
-    --set annotations=corpora/synth_eval/annotations --workers 2 --no-progress --space
-    quiet_min_p_silence=0.3,0.5,0.7 --space silence_s=0.8,1.2 --space hangover_s=0.1,0.2
-    --out /work/main/out/e/tune_mmvap --write /work/main/out/e/tuned/mmvap_tuned.yaml
-  date: '2026-12-16T17:50:27+00:00'
+    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_demo
+    --set annotations=corpora/synth_demo/annotations --workers 2 --no-progress --space
+    quiet_min_p_silence=0.3,0.5,0.7 --space silence_s=0.8,1.2 --out out/s/tune_mmvap
+    --write out/s/tuned/mmvap_tuned.yaml
+  date: '2026-12-16T20:33:08+00:00'
   base_agent: mmvap
   base_preset: mmvap
   env_preset: default
-  corpus: corpora/synth_eval
+  corpus: corpora/synth_demo
   split: validation
   dialogues:
   - synth-1-0001
@@ -60,7 +60,7 @@ provenance:
   seeds:
   - 0
   env_overrides:
-    annotations: corpora/synth_eval/annotations
+    annotations: corpora/synth_demo/annotations
   objective: gaze_correctness + mediation_recall - inappropriate_rate
   direction: maximize
   constraints: []
@@ -73,29 +73,27 @@ provenance:
     silence_s:
     - 0.8
     - 1.2
-    hangover_s:
-    - 0.1
-    - 0.2
-  trials: 12
-  feasible_trials: 12
-  best_value: 1.3128113254017715
+  trials: 6
+  feasible_trials: 6
+  best_value: 0.9226064909278862
   best_params:
     quiet_min_p_silence: 0.5
     silence_s: 0.8
-    hangover_s: 0.1
+  best_at_grid_edge:
+    silence_s: lowest
   best_metrics:
-    gaze_correctness: 0.8432461080104671
-    mediation_recall: 0.6
-    inappropriate_rate: 0.13043478260869565
-    interventions: 2.1904761904761902
+    gaze_correctness: 0.7484129425407894
+    mediation_recall: 0.4
+    inappropriate_rate: 0.22580645161290322
+    interventions: 1.4761904761904763
     opportunities: 0.7142857142857143
   best_counts:
     mediation_recall:
-    - 9.0
+    - 6.0
     - 15.0
     inappropriate_rate:
-    - 6.0
-    - 46.0
+    - 7.0
+    - 31.0
   windows: disjoint
   max_windows: null
   episodes_per_trial: 21

@@ -27,7 +27,8 @@ Each step prints its wall time and its CPU time (user + system, of this process 
 worker processes it started): on a busy machine the CPU time is the fair measure, and on an
 idle two-core machine the wall time is about half of it (every step runs in two processes;
 the serial parts, imports and the tables, take a few seconds). Measured on a fresh clone with
-an empty user cache (six agents, 378 episodes): CPU 27 s synthesis, 27 s faces (18 s of it
+an empty user cache (six agents, 378 episodes; on the earlier full-strength corpus, whose size
+and timing the matched one keeps, so only the cues differ): CPU 27 s synthesis, 27 s faces (18 s of it
 the one-off face render table), 23 s MM-VAP outputs, 167 s evaluation, 243 s in all, so
 about 2 min 10 s on an idle two-core machine.
 """

@@ -5,7 +5,10 @@ and adapted with LoRA (``peft``).
 One module per backbone (``talknet``, ``whisper``, ``cpc``, ``r3d``), shared helpers
 (``checkpoint``: strict loading that names the offending key; ``windowed``: bidirectional
 encoders on past-only windows; ``adapted``: freezing, LoRA, the new projection;
-``ctranslate2_reader``: Whisper weights from a CTranslate2 ``model.bin``).
+``ctranslate2_reader``: Whisper weights from a CTranslate2 ``model.bin``; ``feature_cache`` and
+``window_cache``: training from caches of what is frozen, chosen by a recipe's ``trainer:
+cached_features``; ``compare``: event tables with paired bootstrap differences). What each
+backbone loads, what ran here and with which figures: ``docs/backbones.md``.
 
 ``BackboneSpec`` is what a training recipe writes under ``model.backbone`` (see
 ``assets/mmvap/backbones/``); ``build_encoders(spec, dim, ...)`` returns the audio and face

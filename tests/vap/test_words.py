@@ -147,14 +147,15 @@ def test_a_va_checkpoint_does_not_load_as_words_and_says_why(tmp_path, words_mod
 
 
 def test_recipes_load_and_name_their_variants():
-    va = TrainConfig.from_yaml(RECIPES / "swb_va.yaml")
+    va = TrainConfig.from_yaml(RECIPES / "swb_va_20hz.yaml")
     words = TrainConfig.from_yaml(RECIPES / "swb_words_va.yaml")
     assert variant_of(va.model_config()) == "va"
     assert variant_of(words.model_config()) == "words_va"
     assert words.model_config().word_delay_s == pytest.approx(0.3)
-    # The two recipes differ only in the lexical branch.
+    # The words recipe and its VA-only twin differ only in the lexical branch.
     assert {k: v for k, v in words.model.items() if not k.startswith("word_")} == va.model
     assert replace(words, variant="va", model=va.model) == va
+    assert variant_of(TrainConfig.from_yaml(RECIPES / "swb_va.yaml").model_config()) == "va"
     with pytest.raises(ConfigError, match="augment: false"):
         TrainConfig(variant="words_va", model=TINY, augment=True)
 
@@ -208,5 +209,28 @@ def test_snapshots_make_a_learning_curve_on_switchboard_files(tmp_path, capsys):
     curve = json.loads(out_json.read_text())
     assert [p["step"] for p in curve] == [2, 4]
     assert all(p["loss"]["vap"] > 0 for p in curve)
+    # The loss is the true state's NLL: outputs that put all mass on it score 0, uniform log 256.
+    from haru_sim.vap.codebook import IGNORE_INDEX, labels_from_va
+    from haru_sim.vap.evaluate import outputs_loss
+
+    va = calls[0].va_frames(HZ)
+    labels = labels_from_va(va, HZ)
+    sure = np.zeros((len(va), 256), np.float32)
+    sure[np.arange(len(va)), np.where(labels == IGNORE_INDEX, 0, labels)] = 1.0
+    assert outputs_loss([{"vap_probs": sure, "va_probs": va}], calls[:1], HZ)["vap"] < 1e-5
+    flat = np.full((len(va), 256), 1 / 256, np.float32)
+    assert outputs_loss([{"vap_probs": flat, "va_probs": va}], calls[:1],
+                        HZ)["vap"] == pytest.approx(np.log(256), rel=1e-4)
     assert main(["vap", "curve", "--run", str(tmp_path / "nope"), "--swb", str(root)]) != 0
     assert "no such run folder" in capsys.readouterr().err
+
+
+def test_the_shipped_words_model_loads_and_reads_words():
+    path = RECIPES.parent / "swb_words_va" / "model.pt"
+    model, extra = load_model(path)
+    assert variant_of(model.config) == "words_va" and extra["steps"] == 1200
+    assert model.config.word_delay_s == pytest.approx(0.3) and model.config.frame_hz == HZ
+    d = words_dialogue(random_words(8.0, seed=5), 8.0)
+    out = model_outputs(model, d)["vap_probs"]
+    assert out.shape == (d.n_frames(HZ), 256)
+    np.testing.assert_allclose(out.sum(axis=1), 1.0, atol=1e-4)

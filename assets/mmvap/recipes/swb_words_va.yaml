@@ -1,5 +1,5 @@
 # MM-VAP recipe: words + voice activity on the real Switchboard timing (the shipped
-# haru_sim/data/swb train split). Identical to swb_va.yaml except for the lexical branch.
+# haru_sim/data/swb train split). Identical to swb_va_20hz.yaml except for the lexical branch.
 # Trained with: haru-sim vap train --swb --config assets/mmvap/recipes/swb_words_va.yaml --out runs/swb_words_va
 # Each word (ms98 alignment) enters when it ends plus a 0.3 s recognition delay (a streaming
 # recogniser's latency), so the model stays causal; per frame and speaker the branch reads the

@@ -186,8 +186,11 @@ def gain(strengths: list[float], workers: int) -> list[dict]:
             _run(["evaluate", "--agents", f"{work}/reactive_tuned.yaml,{work}/mmvap_tuned.yaml,"
                   "oracle", "--baseline", "reactive_tuned", "--split", "test", "--seeds", "0",
                   *env, "--out", str(work / "eval_test")])
-    rows = [{"strength": s, "corpus": str(corpus_of(s)), **_gain_row(json.loads(f.read_text()))}
-            for s, f in _done("eval_test/summary.json")]
+    # The corpus a result was measured on, as its evaluation names it (the matched strength's
+    # row is the demo's run on corpora/synth_demo, the same recipe; full strength may be
+    # corpora/synth_eval's).
+    rows = [{"strength": s, "corpus": json.loads(f.read_text())["meta"]["corpus"],
+             **_gain_row(json.loads(f.read_text()))} for s, f in _done("eval_test/summary.json")]
     write_gain(rows)
     return rows
 
@@ -230,13 +233,13 @@ def write_gain(rows: list[dict]) -> None:
              "dialogue, 95 % cluster BCa bootstrap interval over the 7 test dialogues. "
              "Inappropriate: inappropriate / interventions; covered: covered / opportunities "
              "(pooled counts). Both agents re-tuned on each corpus's validation half.", "",
-             "| cue strength | episodes per agent (seeds) | reactive gaze | mmvap gaze | "
+             "| cue strength | corpus | episodes per agent (seeds) | reactive gaze | mmvap gaze | "
              "mmvap gain | oracle gain | inappropriate reactive / mmvap | "
              "covered reactive / mmvap / oracle |",
-             "|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r['strength']:g} | {r['episodes']} ({r['seeds']}) | "
+            f"| {r['strength']:g} | `{r['corpus']}` | {r['episodes']} ({r['seeds']}) | "
             f"{r['reactive_tuned_gaze']:.3f} | {r['mmvap_tuned_gaze']:.3f} | "
             f"{r['mmvap_tuned_gain']:+.3f} [{r['mmvap_tuned_gain_low']:.3f}, "
             f"{r['mmvap_tuned_gain_high']:.3f}] | {r['oracle_gain']:+.3f} "
@@ -246,6 +249,17 @@ def write_gain(rows: list[dict]) -> None:
             f"{r['reactive_tuned_covered']}/{r['reactive_tuned_covered_of']} / "
             f"{r['mmvap_tuned_covered']}/{r['mmvap_tuned_covered_of']} / "
             f"{r['oracle_covered']}/{r['oracle_covered_of']} |")
+    notes = {"corpora/synth_demo": "the demo's table (`demo_test_closed.md`): its corpus is "
+                                   "this recipe at the matched strength, its agents the shipped "
+                                   "`agents/*_tuned.yaml`, tuned with the same grids",
+             "corpora/synth_eval": "the demo table before the matched difficulty (the "
+                                   "git history of `demo_test_closed.md`, before 760dbfd) on "
+                                   "`corpora/synth_eval` (this recipe at full strength), its "
+                                   "agents tuned by the grids of the time (16 reactive, 12 "
+                                   "mediator trials, a superset of these)"}
+    extra = [f"- {r['strength']:g}: {notes[r['corpus']]}." for r in rows if r["corpus"] in notes]
+    if extra:
+        lines += ["", "Rows not run by this script's own steps (3 seeds, 63 episodes):", *extra]
     (FIGURES / "cue_strength_gain.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     _plot(rows)

@@ -186,7 +186,8 @@ def _eval(args: argparse.Namespace) -> int:
                       split=args.split, seeds=_ints(args.seeds), out_dir=args.out,
                       workers=args.workers, overrides=overrides,
                       max_dialogues=args.max_dialogues, baseline=args.baseline,
-                      progress=not args.no_progress, engine=args.engine)
+                      progress=not args.no_progress, engine=args.engine,
+                      windows=args.windows, max_windows=args.max_windows)
     print(result.markdown())
     if len(models) > 1:
         others = [n for n in result.meta["agents"] if n not in names]

@@ -26,11 +26,11 @@ def _observations(n: int = 50, seed: int = 0) -> list[np.ndarray]:
 
 
 def test_shipped_ppo_preset_loads_and_acts():
-    """agents/ppo.yaml: the PPO trained on the recorded 31 columns, 4 stacked decisions, one
-    decision every 4 steps, factorised actions."""
+    """agents/ppo.yaml: the PPO (warm-started by cloning) trained on the recorded 31 columns,
+    4 stacked decisions, one decision every 4 steps, factorised actions."""
     preset = load_agent("ppo")
     assert preset.policy == "rl" and preset.params["algo"] == "ppo"
-    assert "ppo_mediation" in preset.params["path"]
+    assert "ppo_bc_mediation" in preset.params["path"]
     assert policy_entry("rl").cls is LearnedPolicy
     pol = preset.build()
     assert isinstance(pol, LearnedPolicy) and pol.name == "ppo" and pol.config.model_hash

@@ -79,7 +79,8 @@ BUILTIN: dict[str, BuiltinCorpus] = {
                                  # from the render table (haru_sim.robot.face_table).
                                  # v3: the default timing fitted to Switchboard train (turns
                                  # of about 10 s, few long silences; haru_sim.dialogue.synth.fit)
-                                 version=3),
+                                 # v4: and its backchannel rate rescaled to Switchboard's
+                                 version=4),
 }
 
 

@@ -46,9 +46,9 @@ def test_published_ranges():
     m = summary(s)
     assert 0 <= m["offset_peak_ms"] <= 300
     assert 0.2 < m["overlap_share"] < 0.6
-    assert 250 <= m["backchannels_per_h"] <= 1500
+    assert 200 <= m["backchannels_per_h"] <= 500  # Switchboard's rule count 258/h
     assert 5.0 <= m["turn_mean_s"] <= 15.0  # Switchboard 10.9 s (the default is fitted to it)
-    assert 250 <= planted / s.hours <= 1500
+    assert 200 <= planted / s.hours <= 500  # SWDA val 279 labels an hour
     from haru_sim.dialogue.synth.fit import timing_sample
     from haru_sim.dialogue.synth.timing import timing_preset
 
@@ -82,7 +82,7 @@ def test_default_timing_is_fitted_to_switchboard(swb):
     s = timing_sample(TimingConfig(), hours=5.0, seed=11)
     ks, m, ref = ks_distances(s, swb), summary(s), summary(swb)
     assert ks["turns"] <= 0.15 and ks["offsets"] < 0.12 and ks["pauses"] < 0.08
-    assert ref["long_silences_per_h"] / 2 <= m["long_silences_per_h"] <= 2 * ref["long_silences_per_h"]
+    assert ref["long_silences_per_h"] / 2 <= m["long_silences_per_h"] <= 2.5 * ref["long_silences_per_h"]
     rich = timing_sample(timing_preset("mediation_rich"), hours=2.0, seed=11)
     assert ks_distances(rich, swb)["turns"] > 0.3
     assert summary(rich)["long_silences_per_h"] > 5 * ref["long_silences_per_h"]

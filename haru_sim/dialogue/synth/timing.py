@@ -53,7 +53,10 @@ class TimingConfig:
     long-silence rate: ``ipus_per_turn`` 1.7 -> 4.064, ``later_ipu_mu`` -0.70 -> 0.172 and
     ``later_ipu_sigma`` 0.90 -> 0.85 (later IPUs as long as Switchboard's, not short tails),
     ``offset_wide_p`` 0.69 -> 0.703, ``offset_wide_scale`` 0.81 -> 0.595 (a thinner offset
-    tail: most long silences were late floor transfers), ``long_silence_p`` 0.01 -> 0.001.
+    tail: most long silences were late floor transfers), ``long_silence_p`` 0.01 -> 0.001;
+    then ``backchannels_per_hour`` 300 -> 110, since on the longer turns 300 planted about 600
+    backchannels an hour (110: about 290; the check below is with 300, and with 110 a 5 h
+    sample has KS turns 0.069, offsets 0.107, IPUs 0.088 and 6.0 long silences an hour).
     Check on fresh 5 h samples (seeds 1-3) against Switchboard train: KS turns 0.065-0.077
     (turn mean 8.6-8.9 s, median 6.0-6.4 s; Switchboard 10.9 / 5.6 s), long silences 4.0-5.0
     an hour (Switchboard 3.3), KS offsets 0.089-0.091, pauses 0.024-0.031, IPUs 0.126-0.130
@@ -85,11 +88,14 @@ class TimingConfig:
     first_ipu_min: float = 1.05
     # Mean IPUs per turn (1 + geometric).
     ipus_per_turn: float = 4.064
-    # Backchannels: planted rate per hour of dialogue (300: SWDA val labels 279/h, SWB train's
-    # VAP-rule count 258/h; CANDOR ~1,000/h is the knob's other end); length lognormal, median exp(-0.89) = 0.41 s
+    # Backchannels: the placement rate, per hour of dialogue. The placement density assumes the
+    # mediation-rich timing's share of eligible listening time (21 %), where 300 plants about
+    # 300/h; the fitted timing's long turns leave about twice as much, so 300 planted 595/h on
+    # it and 110 plants about 290/h (timing-only, 5 h), the targets being SWDA val's 279 labels
+    # an hour and SWB train's VAP-rule count of 258/h (CANDOR ~1,000/h is the knob's other end); length lognormal, median exp(-0.89) = 0.41 s
     # and sigma 0.40: SWDA val b acts have median 0.40 s, the VAP-rule ones in SWB train 0.43 s
     # with quartiles 0.33 / 0.56 s.
-    backchannels_per_hour: float = 300.0
+    backchannels_per_hour: float = 110.0
     bc_mu: float = -0.89
     bc_sigma: float = 0.40
     bc_max: float = 0.9
@@ -131,6 +137,7 @@ MEDIATION_RICH: dict[str, float] = {
     "offset_wide_p": 0.69,
     "offset_wide_scale": 0.81,
     "long_silence_p": 0.01,
+    "backchannels_per_hour": 300.0,
 }
 #: Named timings: ``switchboard`` (the defaults, fitted to Switchboard train) and
 #: ``mediation_rich`` (:data:`MEDIATION_RICH`).

@@ -249,6 +249,15 @@ def write_gain(rows: list[dict]) -> None:
             f"{r['reactive_tuned_covered']}/{r['reactive_tuned_covered_of']} / "
             f"{r['mmvap_tuned_covered']}/{r['mmvap_tuned_covered_of']} / "
             f"{r['oracle_covered']}/{r['oracle_covered_of']} |")
+    lines += ["", "Tuned parameters (best validation trial of each `haru-sim tune`, objective "
+              f"`{OBJECTIVE}`):", "", "| cue strength | reactive | mmvap |", "|---|---|---|"]
+    for r in rows:
+        cells = []
+        for agent in ("reactive", "mmvap"):
+            tuned = ROOT / WORK[0] / tag(r["strength"]) / f"{agent}_tuned.yaml"
+            best = _best_params(tuned)
+            cells.append(", ".join(f"{k} {v}" for k, v in best.items()) if best else "-")
+        lines.append(f"| {r['strength']:g} | " + " | ".join(cells) + " |")
     notes = {"corpora/synth_demo": "the demo's table (`demo_test_closed.md`): its corpus is "
                                    "this recipe at the matched strength, its agents the shipped "
                                    "`agents/*_tuned.yaml`, tuned with the same grids",
@@ -263,6 +272,14 @@ def write_gain(rows: list[dict]) -> None:
     (FIGURES / "cue_strength_gain.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     _plot(rows)
+
+
+def _best_params(path: Path) -> dict:
+    import yaml
+
+    if not path.exists():
+        return {}
+    return (yaml.safe_load(path.read_text()).get("provenance") or {}).get("best_params") or {}
 
 
 def _plot(rows: list[dict]) -> None:

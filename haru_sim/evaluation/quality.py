@@ -681,8 +681,10 @@ def answer_sentence(a: Mapping[str, Any]) -> str:
 
     def at(r: PointResult) -> str:
         m = r.rows[metric][0]
+        silent = r.rows["interventions"][0].mean == 0  # "better" only by never prompting
         return (f"{_label(r)}: {_cell(m, signed=True)}, "
-                f"{verdict(metric, m.diff, m.diff_low, m.diff_high)}")
+                f"{verdict(metric, m.diff, m.diff_low, m.diff_high)}"
+                + (", the mediator never intervening there" if silent else ""))
 
     if lowest is None:
         return (f"{metric}: the mediator is not shown better than the baseline even at the top "
@@ -844,6 +846,8 @@ def plot_curve(results: Sequence[PointResult], path: Path, cfg: QualityConfig,
     main = [r for r in results if r.point.response == cfg.response]
     opened = [r for r in results if r.point.response != cfg.response]
     ticks = [perception.get(n, {}).get("events", {}).get("S/H") for n in cfg.marked_backbones]
+    xs = [_x(r) for r in results if _x(r) is not None] + [t for t in ticks if t is not None]
+    xlim = (min(xs) - 0.03, 1.02) if xs else None
     for ax, metric in zip(axes.ravel(), KEY_METRICS, strict=True):
         for part, style, label in ((main, "-o", f"ladder, {cfg.response.replace('_', ' ')}"),
                                    (opened, "--s", "ladder, open loop")):
@@ -863,6 +867,8 @@ def plot_curve(results: Sequence[PointResult], path: Path, cfg: QualityConfig,
             if sh is not None:
                 ax.axvline(sh, color="grey", lw=0.6, alpha=0.5)
         ax.axhline(0.0, color="black", lw=0.8)
+        if xlim is not None:
+            ax.set_xlim(*xlim)
         ax.set_title(metric, fontsize=10)
         ax.set_xlabel("perception S/H (weighted F1, validation calls)")
         ax.set_ylabel("mediator - baseline")

@@ -84,7 +84,7 @@ def test_gym_make_builds_once_under_a_lock_and_the_build_is_deterministic(tmp_pa
 
 def test_cache_location_names_and_leftovers(tmp_path, monkeypatch):
     monkeypatch.setenv("HARU_SIM_CACHE", str(tmp_path))
-    assert corpus_dir("synth_small") == tmp_path / "corpora" / "synth_small-v2"
+    assert corpus_dir("synth_small") == tmp_path / "corpora" / "synth_small-v4"
     with pytest.raises(ConfigError, match="unknown built-in corpus builtin:nope; valid: builtin:synth_small"):
         resolve_builtin("builtin:nope/annotations")
     monkeypatch.delenv("HARU_SIM_CACHE")

@@ -69,6 +69,7 @@ from haru_sim.env.interaction import (
 from haru_sim.env.perception import Episode, Perception, future_without_robot
 from haru_sim.env.response import ClosedLoopConversation
 from haru_sim.env.reward import EpisodeReward
+from haru_sim.errors import ConfigError
 from haru_sim.mediation.contract import (
     GAZE_TARGETS,
     INTERACTION_BLOCK,
@@ -185,27 +186,43 @@ class Lookahead:
     """
 
     def __init__(self, task: MediationTask):
-        self._task = task
+        self._task: MediationTask | None = task
         self._cache: tuple[int, GroundTruth] | None = None
 
     def reset(self) -> None:
         self._cache = None
 
+    # A look-ahead reads the live task, so it does not cross a process boundary: pickled (as
+    # Gymnasium's AsyncVectorEnv and SB3's SubprocVecEnv do with every info) it arrives
+    # detached, and reading it there raises instead of answering about a copy of the episode.
+    def __getstate__(self) -> dict:
+        return {"_task": None, "_cache": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    def _live_task(self) -> MediationTask:
+        if self._task is None:
+            raise ConfigError("this look-ahead was pickled (sent to another process, e.g. by an "
+                              "AsyncVectorEnv) and is detached from its episode: read "
+                              "info['lookahead'] in the process that runs the environment")
+        return self._task
+
     @property
     def step(self) -> int:
         """The coming control step (a frame of :meth:`truth`)."""
-        return self._task.step_index
+        return self._live_task().step_index
 
     @property
     def recording_s(self) -> float:
         """Where the recording is at the coming step, seconds since the window start (the
         time base of the reset info's ``truth`` and its opportunities)."""
-        task = self._task
+        task = self._live_task()
         return task.recording_time - task.episode.start_s
 
     def truth(self) -> GroundTruth:
         """The scorer's ground truth of the episode if the robot says nothing more (class doc)."""
-        task = self._task
+        task = self._live_task()
         conv = task.conversation
         if conv is None:
             return task.truth
@@ -224,7 +241,7 @@ class Lookahead:
         None when it would be ignored (the robot still speaks) or the episode has ended."""
         import copy
 
-        task = self._task
+        task = self._live_task()
         if task.episode is None or task.done or task.robot_speaking():
             return None
         t0, conv = task.time, task.conversation

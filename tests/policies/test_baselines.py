@@ -304,6 +304,26 @@ def test_lookahead_reads_what_the_scorer_will(hand_made):
     assert not np.array_equal(silent, final)  # the prompt (and its answer) changed it
 
 
+def test_lookahead_survives_pickling_detached(hand_made):
+    """Infos cross process boundaries (AsyncVectorEnv, SubprocVecEnv pickle them): the look-ahead
+    pickles, arrives detached from its episode, and says so when read."""
+    import pickle
+
+    from haru_sim.errors import ConfigError
+    from haru_sim.evaluation.runner import EpisodeRunner
+    from haru_sim.evaluation.spec import EpisodeSpec
+
+    spec = EpisodeSpec(agent="reactive", dialogue_id="hand-0", corpus=hand_made["root"],
+                       split="train", env_overrides=hand_made["overrides"])
+    with EpisodeRunner(spec, policy=_Scripted({})) as runner:
+        info = pickle.loads(pickle.dumps(runner.info))
+        assert runner.info["lookahead"].truth() is not None  # the live one still answers
+    with pytest.raises(ConfigError, match="pickled"):
+        info["lookahead"].truth()
+    with pytest.raises(ConfigError, match="detached"):
+        info["lookahead"].prompt_verdict(0)
+
+
 class _Scripted:
     """Looks at A; prompts (contract intervention code) at the given steps."""
 

@@ -91,7 +91,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     lc.add_argument("--run", type=Path, required=True, help="run folder of 'vap train'")
     lc.add_argument("--swb", type=Path, nargs="?", const=_SWB_DEFAULT, default=_SWB_DEFAULT,
                     help="Switchboard timing folder (default: the shipped haru_sim/data/swb)")
-    lc.add_argument("--swb-limit", type=int, default=120, help="first N val calls (default 120)")
+    lc.add_argument("--swb-limit", type=int, default=40, help="first N val calls (default 40)")
     lc.add_argument("--json", type=Path, default=None, help="also write the curve as JSON")
     lc.add_argument("--threads", type=int, default=1, help=_THREADS_HELP)
     lc.set_defaults(func=_curve)
@@ -228,19 +228,19 @@ def _curve(args: argparse.Namespace) -> int:
     if not args.run.is_dir():
         raise ConfigError(f"--run {args.run}: no such run folder")
     calls = _swb(args, "val")
-    points = learning_curve(args.run, calls[0::2], calls[1::2], calls)
+    points = learning_curve(args.run, calls[0::2], calls[1::2])
     if not points:
         raise ConfigError(f"--run {args.run}: no snapshots (model_step*.pt) or model.pt")
     events = ("S/H", "S-pred", "BC-pred")
     print(f"Learning curve of {args.run}: loss on the first {len(calls)} Switchboard val calls; "
           "events weighted F1 (balanced accuracy), tuned on the even-numbered calls, scored "
           "on the odd-numbered ones")
-    print("| step | val loss | VAP loss | " + " | ".join(events) + " |")
+    print("| step | VAP loss | VA loss | " + " | ".join(events) + " |")
     print("|---|---|---|" + "---|" * len(events))
     for p in points:
         cells = [f"{p.events[e].f1_weighted:.3f} ({p.events[e].balanced_accuracy:.3f})"
                  if e in p.events else "-" for e in events]
-        print(f"| {p.step} | {p.loss['total']:.4f} | {p.loss['vap']:.4f} | "
+        print(f"| {p.step} | {p.loss['vap']:.4f} | {p.loss['va']:.4f} | "
               + " | ".join(cells) + " |")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,7 @@
 * ``evaluate_models`` builds the table with one row per model, named by its variant
   ("VA history only", "audio only", "audio+face"): the baselines are the other variants trained
   with the same recipe (``train.train_variants``), run through exactly the same code.
-* ``learning_curve(run_dir, val, test, loss_dialogues)``: validation loss and the event row of
+* ``learning_curve(run_dir, val, test)``: validation loss and the event row of
   every snapshot a training run wrote (``TrainConfig.snapshot_every``), for the model READMEs.
 * ``annotate(model, dialogues, out_dir)``: one ``<id>.npz`` per dialogue with the per-frame
   outputs the environment reads; dialogues already written are skipped (resumable, each file
@@ -49,7 +49,7 @@ from haru_sim.vap.zero_shot import EventScores, concat_scores, frame_scores, zer
 
 __all__ = ["VARIANT_ROWS", "variant_of", "row_name", "model_outputs", "split_scores",
            "evaluate_model", "evaluate_models", "annotate", "AnnotateReport", "annotation_path",
-           "stale_annotation", "REANNOTATE_HINT", "CurvePoint", "validation_loss", "run_snapshots",
+           "stale_annotation", "REANNOTATE_HINT", "CurvePoint", "outputs_loss", "run_snapshots",
            "learning_curve"]
 
 # Row names of the results table, in the order the table shows them.
@@ -252,8 +252,8 @@ def annotate(model: MMVAP, dialogues: Iterable[Dialogue], out_dir: str | Path, *
 # ---- learning curve ------------------------------------------------------------------------
 @dataclass
 class CurvePoint:
-    """One snapshot of a training run: its step, the validation loss terms (``total``, ``va``,
-    ``vap``, ``sem``: frame-weighted means) and the event row (:func:`evaluate_model`)."""
+    """One snapshot of a training run: its step, its validation loss (:func:`outputs_loss`) and
+    its event row (thresholds tuned on the validation half, scored on the test half)."""
 
     step: int
     path: Path
@@ -261,30 +261,29 @@ class CurvePoint:
     events: dict[str, EventResult]
 
 
-@torch.no_grad()
-def validation_loss(model: MMVAP, dialogues: Iterable[Dialogue], *, chunk_seconds: float = 10.0,
-                    batch_size: int = 16) -> dict[str, float]:
-    """The training loss of ``model`` (no augmentation, no dropout) over consecutive
-    ``chunk_seconds`` chunks of ``dialogues``, each term a mean over the labelled frames."""
-    from haru_sim.vap.data import MMVAPChunks, collate_chunks, collate_words
-    from haru_sim.vap.loss import mmvap_loss
+def outputs_loss(outputs: Sequence[Mapping[str, np.ndarray]], dialogues: Sequence[Dialogue],
+                 frame_hz: float) -> dict[str, float]:
+    """Validation loss from whole-dialogue outputs (:func:`model_outputs`): ``vap``, the mean
+    negative log-likelihood of the true VAP state over the frames with a full 2 s future, and
+    ``va``, the mean binary cross-entropy of the current voice activity (the training loss's
+    two main terms; the outputs are the model's with full left context, not chunked)."""
+    from haru_sim.vap.codebook import IGNORE_INDEX, labels_from_va
 
-    c = model.config
-    chunks = MMVAPChunks(list(dialogues), ChunkConfig.from_model(c, chunk_seconds))
-    model.eval()
-    sums: dict[str, float] = {}
-    frames = 0
-    for i in range(0, len(chunks), batch_size):
-        items = [chunks[j] for j in range(i, min(len(chunks), i + batch_size))]
-        batch, mask = collate_chunks(items)
-        out = model(**batch.model_inputs(), **collate_words(items))
-        loss = mmvap_loss(out, batch.va, batch.labels, mu=c.mu, frame_rate=c.frame_hz,
-                          frame_mask=mask)
-        n = int(mask.sum())
-        for k, v in loss.as_floats().items():
-            sums[k] = sums.get(k, 0.0) + v * n
-        frames += n
-    return {k: v / max(frames, 1) for k, v in sums.items()}
+    nll = bce = 0.0
+    n_lab = n_va = 0
+    eps = 1e-7
+    for out, d in zip(outputs, dialogues, strict=True):
+        va = d.va_frames(frame_hz)
+        labels = labels_from_va(va, frame_hz)
+        ok = labels != IGNORE_INDEX
+        p = out["vap_probs"][np.flatnonzero(ok), labels[ok]]
+        nll += float(-np.log(np.clip(p, eps, 1.0)).sum())
+        n_lab += int(ok.sum())
+        q = np.clip(out["va_probs"], eps, 1 - eps)
+        y = (va >= 0.5).astype(np.float64)
+        bce += float(-(y * np.log(q) + (1 - y) * np.log(1 - q)).sum())
+        n_va += y.size
+    return {"vap": nll / max(n_lab, 1), "va": bce / max(n_va, 1)}
 
 
 def run_snapshots(run_dir: str | Path) -> list[tuple[int, Path]]:
@@ -301,16 +300,28 @@ def run_snapshots(run_dir: str | Path) -> list[tuple[int, Path]]:
 
 
 def learning_curve(run_dir: str | Path, val_dialogues: Sequence[Dialogue],
-                   test_dialogues: Sequence[Dialogue], loss_dialogues: Sequence[Dialogue], *,
-                   chunk_seconds: float = 10.0) -> list[CurvePoint]:
-    """Validation loss on ``loss_dialogues`` and the event row (thresholds tuned on
-    ``val_dialogues``, scored on ``test_dialogues``) of every snapshot of ``run_dir``."""
+                   test_dialogues: Sequence[Dialogue], *,
+                   event_config: EventConfig | None = None) -> list[CurvePoint]:
+    """For every snapshot of ``run_dir``: the validation loss over all the given dialogues and
+    the event row (thresholds tuned on ``val_dialogues``, scored on ``test_dialogues``), from
+    one offline pass per dialogue."""
     from haru_sim.vap.model import load_model
 
     points = []
     for step, path in run_snapshots(run_dir):
         model = load_model(path)[0]
-        points.append(CurvePoint(step, path, validation_loss(model, loss_dialogues,
-                                                             chunk_seconds=chunk_seconds),
-                                 evaluate_model(model, val_dialogues, test_dialogues)))
+        hz = model.config.frame_hz
+        ev_cfg = event_config or EventConfig(frame_rate=hz)
+        scores, outs = {}, []
+        for name, calls in (("val", val_dialogues), ("test", test_dialogues)):
+            per = []
+            for d in calls:
+                out = model_outputs(model, d)
+                outs.append(out)
+                per.append(zero_shot_scores(torch.from_numpy(out["vap_probs"]),
+                                            extract_events(d.va_frames(hz), ev_cfg)))
+            scores[name] = concat_scores(per)
+        loss = outputs_loss(outs, [*val_dialogues, *test_dialogues], hz)
+        points.append(CurvePoint(step, path, loss, evaluate_events(scores["val"],
+                                                                   scores["test"])))
     return points

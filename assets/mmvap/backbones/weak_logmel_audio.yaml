@@ -3,7 +3,8 @@
 # above the front-end (dim 80, 1 + 1 layers, 10 s chunks, batch 4, 200 steps, lr 1e-3) and the
 # same augmentation (speaker swap, audio dropout; no channel degradation).
 # Corpus: haru-sim corpus synth --out corpora/w_weak --minutes 36 --seed 15 --splits 0.5,0.25,0.25 \
-#   --workers 1 --intonation 0.35 --inhalation 0.175 --mouth 0.35 --gaze 0.35 --nod 0.35
+#   --workers 1 --timing mediation_rich --intonation 0.35 --inhalation 0.175 --mouth 0.35 \
+#   --gaze 0.35 --nod 0.35
 # Train: haru-sim vap train --corpus corpora/w_weak --config assets/mmvap/backbones/weak_logmel_audio.yaml --out runs/w_logmel
 variant: audio
 model:

@@ -5,8 +5,8 @@ description: 'the validation-tuned mediator with its predictions blanked (ablati
 policy: mmvap
 params:
   va_threshold: 0.5
-  hangover_s: 0.2
-  shift_threshold: 0.7
+  hangover_s: 0.0
+  shift_threshold: 0.95
   shift_confirm_s: 0.1
   shift_release: 0.5
   overlap_threshold: 0.6
@@ -39,11 +39,12 @@ params:
 env: {}
 provenance:
   tool: haru-sim tune
-  command: haru-sim tune --agent mmvap --split validation --seeds 0 --objective 'gaze_correctness
-    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_demo --set
-    annotations=corpora/synth_demo/annotations --workers 2 --no-progress --space quiet_min_p_silence=0.3,0.5,0.7
-    --space silence_s=0.8,1.2 --out out/s/tune_mmvap --write out/s/tuned/mmvap_tuned.yaml
-  date: '2026-12-16T20:33:08+00:00'
+  command: haru-sim tune --split validation --seeds 0 --objective 'gaze_correctness
+    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_demo
+    --set annotations=corpora/synth_demo/annotations --workers 2 --no-progress --agent
+    mmvap --space hangover_s=0.0,0.05 --space shift_threshold=0.9,0.95 --space silence_s=0.4,0.8
+    --space quiet_min_p_silence=0.5 --out out/lead/tune_mmvap2 --write agents/mmvap_tuned.yaml
+  date: '2026-12-16T21:30:51+00:00'
   base_agent: mmvap
   base_preset: mmvap
   env_preset: default
@@ -66,23 +67,31 @@ provenance:
   constraints: []
   search: grid
   search_space:
-    quiet_min_p_silence:
-    - 0.3
-    - 0.5
-    - 0.7
+    hangover_s:
+    - 0.0
+    - 0.05
+    shift_threshold:
+    - 0.9
+    - 0.95
     silence_s:
+    - 0.4
     - 0.8
-    - 1.2
-  trials: 6
-  feasible_trials: 6
-  best_value: 0.9226064909278862
+    quiet_min_p_silence:
+    - 0.5
+  trials: 8
+  feasible_trials: 8
+  best_value: 0.9650948664253625
   best_params:
-    quiet_min_p_silence: 0.5
+    hangover_s: 0.0
+    shift_threshold: 0.95
     silence_s: 0.8
+    quiet_min_p_silence: 0.5
   best_at_grid_edge:
-    silence_s: lowest
+    hangover_s: lowest (physical limit)
+    shift_threshold: highest
+    silence_s: highest
   best_metrics:
-    gaze_correctness: 0.7484129425407894
+    gaze_correctness: 0.7909013180382658
     mediation_recall: 0.4
     inappropriate_rate: 0.22580645161290322
     interventions: 1.4761904761904763

@@ -1,12 +1,15 @@
-# Written by `haru-sim tune` from agent 'mmvap': the best of 6 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents out/s/tuned/mmvap_tuned.yaml`.
+# Written by `haru-sim tune` from agent 'mmvap': the best of 8 grid trials on the validation split
+# (never the test split), the second of two rounds: the first (18 trials: hangover_s 0.05/0.1/0.2 x
+# shift_threshold 0.7/0.8/0.9 x silence_s 0.8/1.2, quiet_min_p_silence 0.5; out/lead/tune_mmvap)
+# put its best at three edges (0.05, 0.9, 0.8), so this round searched past them. hangover_s 0.0
+# is a physical limit; shift_threshold 0.95 is the edge (1.0 would never shift on a prediction).
 description: mmvap tuned by haru-sim tune on validation (gaze_correctness + mediation_recall
   - inappropriate_rate)
 policy: mmvap
 params:
   va_threshold: 0.5
-  hangover_s: 0.2
-  shift_threshold: 0.7
+  hangover_s: 0.0
+  shift_threshold: 0.95
   shift_confirm_s: 0.1
   shift_release: 0.5
   overlap_threshold: 0.6
@@ -38,12 +41,12 @@ params:
 env: {}
 provenance:
   tool: haru-sim tune
-  command: haru-sim tune --agent mmvap --split validation --seeds 0 --objective 'gaze_correctness
+  command: haru-sim tune --split validation --seeds 0 --objective 'gaze_correctness
     + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_demo
-    --set annotations=corpora/synth_demo/annotations --workers 2 --no-progress --space
-    quiet_min_p_silence=0.3,0.5,0.7 --space silence_s=0.8,1.2 --out out/s/tune_mmvap
-    --write out/s/tuned/mmvap_tuned.yaml
-  date: '2026-12-16T20:33:08+00:00'
+    --set annotations=corpora/synth_demo/annotations --workers 2 --no-progress --agent
+    mmvap --space hangover_s=0.0,0.05 --space shift_threshold=0.9,0.95 --space silence_s=0.4,0.8
+    --space quiet_min_p_silence=0.5 --out out/lead/tune_mmvap2 --write agents/mmvap_tuned.yaml
+  date: '2026-12-16T21:30:51+00:00'
   base_agent: mmvap
   base_preset: mmvap
   env_preset: default
@@ -66,23 +69,31 @@ provenance:
   constraints: []
   search: grid
   search_space:
-    quiet_min_p_silence:
-    - 0.3
-    - 0.5
-    - 0.7
+    hangover_s:
+    - 0.0
+    - 0.05
+    shift_threshold:
+    - 0.9
+    - 0.95
     silence_s:
+    - 0.4
     - 0.8
-    - 1.2
-  trials: 6
-  feasible_trials: 6
-  best_value: 0.9226064909278862
+    quiet_min_p_silence:
+    - 0.5
+  trials: 8
+  feasible_trials: 8
+  best_value: 0.9650948664253625
   best_params:
-    quiet_min_p_silence: 0.5
+    hangover_s: 0.0
+    shift_threshold: 0.95
     silence_s: 0.8
+    quiet_min_p_silence: 0.5
   best_at_grid_edge:
-    silence_s: lowest
+    hangover_s: lowest (physical limit)
+    shift_threshold: highest
+    silence_s: highest
   best_metrics:
-    gaze_correctness: 0.7484129425407894
+    gaze_correctness: 0.7909013180382658
     mediation_recall: 0.4
     inappropriate_rate: 0.22580645161290322
     interventions: 1.4761904761904763

@@ -1,22 +1,22 @@
-# Written by `haru-sim tune` from agent 'reactive': the best of 6 grid trials on the validation split
-# (never the test split). Evaluate it with `haru-sim evaluate --agents out/s/tuned/reactive_tuned.yaml`.
+# Written by `haru-sim tune` from agent 'reactive': the best of 16 grid trials on the validation split
+# (never the test split). Evaluate it with `haru-sim evaluate --agents agents/reactive_tuned.yaml`.
 description: reactive tuned by haru-sim tune on validation (gaze_correctness + mediation_recall
   - inappropriate_rate)
 policy: reactive
 params:
-  hangover_s: 0.05
+  hangover_s: 0.0
   silence_threshold_s: 1.0
   min_seconds_between_interventions: 5.0
   va_threshold: 0.5
 env: {}
 provenance:
   tool: haru-sim tune
-  command: haru-sim tune --agent reactive --split validation --seeds 0 --objective
-    'gaze_correctness + mediation_recall - inappropriate_rate' --preset default --corpus
-    corpora/synth_demo --set annotations=corpora/synth_demo/annotations --workers
-    2 --no-progress --space hangover_s=0.05,0.2 --space silence_threshold_s=1.0,1.5,2.0
-    --out out/s/tune_reactive --write out/s/tuned/reactive_tuned.yaml
-  date: '2026-12-16T20:26:43+00:00'
+  command: haru-sim tune --split validation --seeds 0 --objective 'gaze_correctness
+    + mediation_recall - inappropriate_rate' --preset default --corpus corpora/synth_demo
+    --set annotations=corpora/synth_demo/annotations --workers 2 --no-progress --agent
+    reactive --space hangover_s=0.0,0.05,0.1,0.2 --space silence_threshold_s=0.5,1.0,1.5,2.0
+    --out out/lead/tune_reactive --write agents/reactive_tuned.yaml
+  date: '2026-12-16T21:29:56+00:00'
   base_agent: reactive
   base_preset: reactive
   env_preset: default
@@ -40,23 +40,25 @@ provenance:
   search: grid
   search_space:
     hangover_s:
+    - 0.0
     - 0.05
+    - 0.1
     - 0.2
     silence_threshold_s:
+    - 0.5
     - 1.0
     - 1.5
     - 2.0
-  trials: 6
-  feasible_trials: 6
-  best_value: 1.2651310701827347
+  trials: 16
+  feasible_trials: 16
+  best_value: 1.2741700000244132
   best_params:
-    hangover_s: 0.05
+    hangover_s: 0.0
     silence_threshold_s: 1.0
   best_at_grid_edge:
-    hangover_s: lowest
-    silence_threshold_s: lowest
+    hangover_s: lowest (physical limit)
   best_metrics:
-    gaze_correctness: 0.7800883351399998
+    gaze_correctness: 0.7891272649816781
     mediation_recall: 0.8461538461538461
     inappropriate_rate: 0.3611111111111111
     interventions: 3.4285714285714284

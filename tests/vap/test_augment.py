@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
 import torch
 
 from haru_sim.vap.augment import MMVAPBatch, augment, modality_dropout, swap_speakers
@@ -10,14 +9,6 @@ from haru_sim.vap.codebook import IGNORE_INDEX, labels_from_va
 from haru_sim.vap.model import MMVAP, MMVAPConfig, speaker_swap_permutation
 
 HOP = 320
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def make_batch(b: int = 3, n_frames: int = 120, seed: int = 0) -> MMVAPBatch:

@@ -31,14 +31,6 @@ from haru_sim.vap.streaming import StreamingMMVAP, stream_offline
 HOP = 320
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def tiny_transformer(d_model: int = 16, layers: int = 2) -> nn.Module:
     """Stands in for a downloaded pretrained encoder (no download is possible here)."""
     torch.manual_seed(123)

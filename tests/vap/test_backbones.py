@@ -146,14 +146,6 @@ HOP = 320
 SMALL = WhisperDims(n_mels=80, n_ctx=1500, n_state=64, n_head=2, n_layer=2)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def wave(n_frames: int, rows: int = 2, seed: int = 0) -> torch.Tensor:
     return torch.randn(rows, n_frames * HOP, generator=torch.Generator().manual_seed(seed)) * 0.1
 

@@ -44,14 +44,6 @@ SILERO = {"audio": "silero", "audio_checkpoint": "pkg:silero_vad", "lora_r": 0}
 TINY = dict(dim=16, heads=2, self_layers=1, cross_layers=1, context_seconds=1.0, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def speechy(seconds: float, seed: int = 0) -> torch.Tensor:
     """Voiced bursts (harmonics of a gliding F0 under a syllable envelope) in faint noise."""
     rng = np.random.default_rng(seed)

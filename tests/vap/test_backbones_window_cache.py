@@ -36,14 +36,6 @@ WHISPER = {"audio": "whisper", "window_seconds": 0.4, "stride_seconds": 0.08, "l
 TINY = dict(dim=16, heads=2, self_layers=1, cross_layers=1, context_seconds=1.0, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def whisper_mmvap(**backbone) -> MMVAP:
     torch.manual_seed(0)
     model = MMVAP(MMVAPConfig.variant("audio", backbone={**WHISPER, **backbone}, **TINY))

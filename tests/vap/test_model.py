@@ -25,15 +25,6 @@ from haru_sim.vap.probabilities import semantic_loss
 HOP = 320
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Small ops on a shared 2-core machine run far faster on one thread; restore after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def tiny_config(**kw) -> MMVAPConfig:
     base = dict(dim=32, heads=2, conv_layers=2, conv_kernel=3, self_layers=1, cross_layers=1,
                 ff_mult=2, context_seconds=0.3, face_context_seconds=0.2, face_size=16,

@@ -7,7 +7,6 @@ import importlib.util
 
 import numpy as np
 import pytest
-import torch
 
 from haru_sim.env.config import EnvConfig
 from haru_sim.errors import ConfigError
@@ -19,14 +18,6 @@ needs_auditok = pytest.mark.skipif(
     importlib.util.find_spec("auditok") is None,
     reason="the auditok package's recordings are not installed: pip install --no-deps "
            "'auditok>=0.2,<0.4' (its PyAudio dependency has no wheel and is not needed)")
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_live_perception_defaults_to_the_shipped_silero_model():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
 import torch
 
 from haru_sim.vap.model import MMVAP, MMVAPConfig, face_available_frame
@@ -10,15 +9,6 @@ from haru_sim.vap.probabilities import p_future, p_now, p_silence
 from haru_sim.vap.streaming import FrameOutput, StreamingMMVAP, face_frames_due, stream_offline
 
 HOP = 320
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Small ops on a shared 2-core machine run far faster on one thread; restore after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def tiny_model(**kw) -> MMVAP:

@@ -28,15 +28,6 @@ TINY = dict(dim=16, heads=2, conv_layers=1, conv_kernel=3, self_layers=1, cross_
             face_temporal_layers=1, dropout=0.1)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Small ops on a shared 2-core machine run far faster on one thread; restore after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def make_dialogue(i: int, seconds: float = 30.0, seed: int = 0, crops: bool = False,
                   audio: bool = True) -> Dialogue:
     """Turns of 1-3 s with 0.3-0.8 s gaps (shifts and holds), a short backchannel inside some

@@ -27,14 +27,6 @@ TINY = dict(frame_hz=HZ, dim=16, heads=2, conv_layers=1, conv_kernel=3, self_lay
 VOCAB = ["yeah", "uh", "um", "so", "i", "think", "you", "know", "right", "[laughter]", "[noise]"]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def random_words(seconds: float, seed: int) -> tuple[list[Word], list[Word]]:
     rng = np.random.default_rng(seed)
     out: tuple[list[Word], list[Word]] = ([], [])

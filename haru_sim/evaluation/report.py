@@ -240,13 +240,20 @@ def _fmt(v: float | None, digits: int = 3) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
 
 
+def _no_negative_zero(x: float) -> float:
+    """``x`` rounded to the printed 3 digits, with -0.0 made 0.0 (an agent equal to the
+    baseline printed "-0.000 [0.000, -0.000]")."""
+    return round(x, 3) + 0.0
+
+
 def _ci(value: float | None, low: float | None, high: float | None, signed: bool = False) -> str:
     if value is None:
         return "-"
+    value = _no_negative_zero(value)
     v = f"{value:+.3f}" if signed else f"{value:.3f}"
     if low is None or high is None:
         return v
-    return f"{v} [{low:.3f}, {high:.3f}]"
+    return f"{v} [{_no_negative_zero(low):.3f}, {_no_negative_zero(high):.3f}]"
 
 
 def _counts(r: MetricRow) -> str:

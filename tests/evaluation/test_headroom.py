@@ -83,3 +83,14 @@ def test_no_share_where_the_bound_is_better_only_within_noise():
                     metrics=("gaze_correctness",), n_boot=200)
     assert rows[0].bound > rows[0].baseline
     assert not rows[0].bound_better and rows[0].share is None
+
+
+def test_no_negative_zero_in_printed_intervals():
+    """An agent equal to the baseline printed "-0.000 [0.000, -0.000]" (negative zeros, an
+    interval whose ends read reversed); the table prints +0.000 [0.000, 0.000]."""
+    from haru_sim.evaluation.report import _ci
+
+    assert _ci(-0.0, 0.0, -0.0) == "0.000 [0.000, 0.000]"
+    assert _ci(-0.0, -0.0, 0.0, signed=True) == "+0.000 [0.000, 0.000]"
+    assert _ci(-1e-9, -4e-4, 1e-4, signed=True) == "+0.000 [0.000, 0.000]"
+    assert _ci(-0.0126, -0.02, -0.005, signed=True) == "-0.013 [-0.020, -0.005]"

@@ -33,6 +33,25 @@ _BASE, _NECK, _TILT, _ROLL, _STROKE = (_I[n] for n in ("base_yaw", "neck_tilt", 
 _PH, _PV = _I["pupil_horizontal"], _I["pupil_vertical"]
 
 
+def _head_angles(target: tuple[float, float, float], root: tuple[float, float, float],
+                 r: list[float], origin: tuple[float, float, float]) -> tuple[float, float]:
+    """Yaw about the base's axis and pitch from the eye centre to ``target``, both in the
+    robot's root frame (R^T (p - root), ``r`` the root's row-major 3x3 rotation). Plain floats:
+    this runs every motor tick, where numpy's per-call overhead on 3-vectors costs more than
+    the maths."""
+    tx, ty, tz = target
+    rx, ry, rz = root
+    ox, oy, oz = origin
+    px, py, pz = tx - rx, ty - ry, tz - rz
+    lx = r[0] * px + r[3] * py + r[6] * pz
+    ly = r[1] * px + r[4] * py + r[7] * pz
+    qx, qy, qz = ox - rx, oy - ry, oz - rz
+    olx = r[0] * qx + r[3] * qy + r[6] * qz
+    oly = r[1] * qx + r[4] * qy + r[7] * qz
+    dz = (r[2] * px + r[5] * py + r[8] * pz) - (r[2] * qx + r[5] * qy + r[8] * qz)
+    return math.atan2(ly, lx), math.atan2(dz, math.hypot(lx - olx, ly - oly))
+
+
 @dataclass(frozen=True)
 class LookAtConfig:
     """Parameters of the look-at controller (angles in degrees, lengths in metres)."""
@@ -167,15 +186,7 @@ class LookAtController:
                     rx, ry, rz = d.xpos[s.root_body].tolist()
                     r = d.xmat[s.root_body].tolist()
                 ox, oy, oz = sites[origin_id].tolist()
-                px, py, pz = tx - rx, ty - ry, tz - rz
-                lx = r[0] * px + r[3] * py + r[6] * pz
-                ly = r[1] * px + r[4] * py + r[7] * pz
-                qx, qy, qz = ox - rx, oy - ry, oz - rz
-                olx = r[0] * qx + r[3] * qy + r[6] * qz
-                oly = r[1] * qx + r[4] * qy + r[7] * qz
-                dz = (r[2] * px + r[5] * py + r[8] * pz) - (r[2] * qx + r[5] * qy + r[8] * qz)
-                yaw = math.atan2(ly, lx)
-                pitch = math.atan2(dz, math.hypot(lx - olx, ly - oly))
+                yaw, pitch = _head_angles((tx, ty, tz), (rx, ry, rz), r, (ox, oy, oz))
                 if abs(yaw - yaw_goal) > yaw_band:
                     yaw_goal = yaw
                 if abs(pitch - pitch_goal) > pitch_band:
@@ -229,17 +240,7 @@ class LookAtController:
             rx, ry, rz = d.xpos[s.root_body].tolist()
             r = d.xmat[s.root_body].tolist()
         ox, oy, oz = d.site_xpos[s.gaze_origin_site].tolist()
-        # Head: horizontal angle about the base's yaw axis, vertical angle from the eye centre
-        # (both in the robot's root frame: R^T (p - root)).
-        px, py, pz = tx - rx, ty - ry, tz - rz
-        lx = r[0] * px + r[3] * py + r[6] * pz
-        ly = r[1] * px + r[4] * py + r[7] * pz
-        qx, qy, qz = ox - rx, oy - ry, oz - rz
-        olx = r[0] * qx + r[3] * qy + r[6] * qz
-        oly = r[1] * qx + r[4] * qy + r[7] * qz
-        dz = (r[2] * px + r[5] * py + r[8] * pz) - (r[2] * qx + r[5] * qy + r[8] * qz)
-        yaw = math.atan2(ly, lx)
-        pitch = math.atan2(dz, math.hypot(lx - olx, ly - oly))
+        yaw, pitch = _head_angles((tx, ty, tz), (rx, ry, rz), r, (ox, oy, oz))
         if abs(yaw - self._head_yaw_goal) > math.radians(cfg.head_yaw_deadband_deg):
             self._head_yaw_goal = yaw
         if abs(pitch - self._pitch_goal) > math.radians(cfg.head_pitch_deadband_deg):
